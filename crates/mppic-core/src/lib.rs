@@ -1,0 +1,1 @@
+//! mppic-core (under construction).

@@ -1,0 +1,1 @@
+//! mppic-fluid (under construction).

@@ -1,0 +1,30 @@
+//! Grid geometry against hand-computed values.
+use glam::DVec3;
+use mppic_grid::{Axis, Grid, GridError};
+
+#[test]
+fn problem_c_grid_geometry() {
+    let grid = Grid::from_extent([15, 15, 40], [0.138, 0.138, 0.30], [0.0; 3]).unwrap();
+    assert!((grid.h(Axis::Z) - 0.0075).abs() < 1e-15);
+    assert!((grid.cell_volume() - 0.0092 * 0.0092 * 0.0075).abs() < 1e-18);
+    assert!((grid.face_area(Axis::Z) - 0.0092 * 0.0092).abs() < 1e-18);
+    assert_eq!(grid.cell_count(), 9000);
+    assert_eq!(
+        grid.cell_of(DVec3::new(0.138, 0.138, 0.30)),
+        Some([14, 14, 39])
+    );
+    assert_eq!(grid.cell_of(DVec3::new(0.0, 0.0, 0.0)), Some([0, 0, 0]));
+    assert_eq!(grid.cell_of(DVec3::new(-1e-12, 0.0, 0.0)), None);
+    let c = grid.cell_centre(1, 2, 3);
+    assert!((c - DVec3::new(1.5 * 0.0092, 2.5 * 0.0092, 3.5 * 0.0075)).length() < 1e-15);
+}
+
+#[test]
+fn bad_grids_name_the_axis() {
+    assert_eq!(
+        Grid::new([1, 0, 1], [1.0; 3], [0.0; 3]).unwrap_err(),
+        GridError::ZeroCells { axis: "y" }
+    );
+    let err = Grid::new([1, 1, 1], [1.0, 1.0, -2.0], [0.0; 3]).unwrap_err();
+    assert!(err.to_string().contains("along z"), "{err}");
+}

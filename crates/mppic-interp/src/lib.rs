@@ -1,0 +1,1 @@
+//! mppic-interp (under construction).

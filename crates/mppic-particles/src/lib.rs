@@ -1,0 +1,1 @@
+//! mppic-particles (under construction).

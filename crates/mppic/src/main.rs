@@ -1,0 +1,2 @@
+//! The mppic command line.
+fn main() {}

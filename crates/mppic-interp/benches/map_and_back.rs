@@ -1,0 +1,147 @@
+//! Map and back for 10⁶ parcels on a 64³ grid (issue 2's benchmark):
+//! scatter of particle volume to cells plus one momentum weight to each of
+//! the three face sets, and gather of the three face velocities and the cell
+//! volume fraction. Sorted by cell (coloured, deterministic parallel) and
+//! unsorted (sequential scatter), on one thread and on all threads.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use glam::DVec3;
+use mppic_grid::{Axis, Grid};
+use mppic_interp::coloured::Target;
+use mppic_interp::{gather, scatter, ColouredScatter, Interpolator, OperatorSet};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+const PARCELS: usize = 1_000_000;
+const N: usize = 64;
+
+struct Setup {
+    interp: Interpolator,
+    positions: Vec<DVec3>,
+    volume: Vec<f64>,
+    layer_offsets: Vec<usize>,
+    cell: Vec<f64>,
+    faces: [Vec<f64>; 3],
+    velocity: [Vec<f64>; 3],
+    out: Vec<[f64; 4]>,
+}
+
+fn setup(sorted: bool) -> Setup {
+    let grid = Grid::from_extent([N; 3], [1.0; 3], [0.0; 3]).unwrap();
+    let interp = Interpolator::new(&grid);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut positions: Vec<DVec3> = (0..PARCELS)
+        .map(|_| DVec3::new(rng.random(), rng.random(), rng.random()))
+        .collect();
+    let mut layer_offsets = vec![0; N + 1];
+    if sorted {
+        positions.sort_by_key(|p| interp.cell_index(*p));
+        for p in &positions {
+            layer_offsets[interp.stencil(*p).cell[2] as usize + 1] += 1;
+        }
+        for k in 0..N {
+            layer_offsets[k + 1] += layer_offsets[k];
+        }
+    }
+    let face_len = |a: Axis| {
+        let d = interp.dims(OperatorSet::Face(a));
+        d[0] * d[1] * d[2]
+    };
+    Setup {
+        volume: vec![1e-9; PARCELS],
+        cell: vec![0.0; N * N * N],
+        faces: Axis::ALL.map(|a| vec![0.0; face_len(a)]),
+        velocity: Axis::ALL.map(|a| vec![0.1; face_len(a)]),
+        out: vec![[0.0; 4]; PARCELS],
+        positions,
+        layer_offsets,
+        interp,
+    }
+}
+
+fn map_and_back_sequential(s: &mut Setup) {
+    let Setup { interp, positions, volume, cell, faces, .. } = s;
+    for (p, v) in positions.iter().zip(volume.iter()) {
+        let st = interp.stencil(*p);
+        scatter(interp, OperatorSet::Cell, &st, cell, *v);
+        for a in Axis::ALL {
+            scatter(interp, OperatorSet::Face(a), &st, &mut faces[a.index()], *v);
+        }
+    }
+    let (cell, velocity) = (&s.cell, &s.velocity);
+    for (p, out) in s.positions.iter().zip(s.out.iter_mut()) {
+        let st = interp.stencil(*p);
+        *out = [
+            gather(interp, OperatorSet::Face(Axis::X), &st, &velocity[0]),
+            gather(interp, OperatorSet::Face(Axis::Y), &st, &velocity[1]),
+            gather(interp, OperatorSet::Face(Axis::Z), &st, &velocity[2]),
+            gather(interp, OperatorSet::Cell, &st, cell),
+        ];
+    }
+}
+
+fn map_and_back_coloured(s: &mut Setup) {
+    let interp = &s.interp;
+    let positions = &s.positions;
+    let volume = &s.volume;
+    let [fx, fy, fz] = &mut s.faces;
+    let targets = [
+        Target::new(&mut s.cell, interp, OperatorSet::Cell),
+        Target::new(fx, interp, OperatorSet::Face(Axis::X)),
+        Target::new(fy, interp, OperatorSet::Face(Axis::Y)),
+        Target::new(fz, interp, OperatorSet::Face(Axis::Z)),
+    ];
+    ColouredScatter::run(&s.layer_offsets, targets, |_, range, sink| {
+        for n in range {
+            let st = interp.stencil(positions[n]);
+            sink.scatter(0, interp, OperatorSet::Cell, &st, volume[n]);
+            for a in Axis::ALL {
+                sink.scatter(1 + a.index(), interp, OperatorSet::Face(a), &st, volume[n]);
+            }
+        }
+    });
+    let (cell, velocity) = (&s.cell, &s.velocity);
+    s.out
+        .par_chunks_mut(4096)
+        .zip(positions.par_chunks(4096))
+        .for_each(|(out, pos)| {
+            for (o, p) in out.iter_mut().zip(pos) {
+                let st = interp.stencil(*p);
+                *o = [
+                    gather(interp, OperatorSet::Face(Axis::X), &st, &velocity[0]),
+                    gather(interp, OperatorSet::Face(Axis::Y), &st, &velocity[1]),
+                    gather(interp, OperatorSet::Face(Axis::Z), &st, &velocity[2]),
+                    gather(interp, OperatorSet::Cell, &st, cell),
+                ];
+            }
+        });
+}
+
+fn bench(c: &mut Criterion) {
+    let threads = rayon::current_num_threads();
+    let mut group = c.benchmark_group("map_and_back_1e6_parcels_64cubed");
+    group.throughput(Throughput::Elements(PARCELS as u64));
+    group.sample_size(10);
+    let mut unsorted = setup(false);
+    group.bench_function("unsorted/sequential", |b| {
+        b.iter(|| map_and_back_sequential(black_box(&mut unsorted)))
+    });
+    let mut sorted = setup(true);
+    group.bench_function("sorted/sequential", |b| {
+        b.iter(|| map_and_back_sequential(black_box(&mut sorted)))
+    });
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    group.bench_function("sorted/coloured/1-thread", |b| {
+        b.iter(|| one.install(|| map_and_back_coloured(black_box(&mut sorted))))
+    });
+    group.bench_function(format!("sorted/coloured/{threads}-threads"), |b| {
+        b.iter(|| map_and_back_coloured(black_box(&mut sorted)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

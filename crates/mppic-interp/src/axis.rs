@@ -1,0 +1,207 @@
+//! Directional (one-axis) interpolation operators, Eqs. (12)–(16).
+
+/// The two nodes bracketing a position along one axis, with their weights.
+///
+/// `w_lo + w_hi = 1` and both are in `[0, 1]`. When the axis has a single
+/// centre node, `lo == hi == 0` and `w_hi == 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisStencil {
+    /// Lower node index.
+    pub lo: u32,
+    /// Upper node index (`lo + 1`, or `lo` on a one-node axis).
+    pub hi: u32,
+    /// Weight of the lower node, S_lo (Eq. 16).
+    pub w_lo: f64,
+    /// Weight of the upper node, S_hi = 1 − S_lo.
+    pub w_hi: f64,
+}
+
+/// One axis of the grid as seen by the interpolation: origin, inverse
+/// spacing and cell count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisMap {
+    origin: f64,
+    inv_h: f64,
+    h: f64,
+    cells: u32,
+}
+
+impl AxisMap {
+    /// An axis of `cells` cells of size `h` (m) starting at `origin` (m).
+    pub fn new(origin: f64, h: f64, cells: usize) -> Self {
+        assert!(cells >= 1 && h > 0.0, "an axis needs ≥ 1 cell of positive size");
+        Self {
+            origin,
+            inv_h: 1.0 / h,
+            h,
+            cells: cells as u32,
+        }
+    }
+
+    /// Number of cells.
+    #[inline]
+    pub fn cells(&self) -> usize {
+        self.cells as usize
+    }
+
+    /// Cell size (m).
+    #[inline]
+    pub fn h(&self) -> f64 {
+        self.h
+    }
+
+    /// The position in cell units, clamped to the box `[0, n]`.
+    #[inline]
+    fn unit(&self, x: f64) -> f64 {
+        let s = (x - self.origin) * self.inv_h;
+        // `max` first so that NaN maps to 0 rather than escaping.
+        s.max(0.0).min(self.cells as f64)
+    }
+
+    /// Cell index containing `x` (the upper boundary belongs to the last cell).
+    #[inline]
+    pub fn cell(&self, x: f64) -> u32 {
+        (self.unit(x) as u32).min(self.cells - 1)
+    }
+
+    /// The centre-node operator at `x`: a hat between the bracketing cell
+    /// centres, clamped flat in the half cells next to the boundaries.
+    #[inline]
+    pub fn centre(&self, x: f64) -> AxisStencil {
+        let n = self.cells;
+        if n == 1 {
+            return AxisStencil {
+                lo: 0,
+                hi: 0,
+                w_lo: 1.0,
+                w_hi: 0.0,
+            };
+        }
+        let s = self.unit(x) - 0.5;
+        if s <= 0.0 {
+            return AxisStencil {
+                lo: 0,
+                hi: 1,
+                w_lo: 1.0,
+                w_hi: 0.0,
+            };
+        }
+        let last = (n - 1) as f64;
+        if s >= last {
+            return AxisStencil {
+                lo: n - 2,
+                hi: n - 1,
+                w_lo: 0.0,
+                w_hi: 1.0,
+            };
+        }
+        let lo = s as u32; // s in (0, n−1): floor
+        let frac = s - lo as f64;
+        AxisStencil {
+            lo,
+            hi: lo + 1,
+            w_lo: 1.0 - frac,
+            w_hi: frac,
+        }
+    }
+
+    /// The face-node operator at `x`: a hat between the bracketing faces.
+    #[inline]
+    pub fn face(&self, x: f64) -> AxisStencil {
+        let s = self.unit(x);
+        let lo = (s as u32).min(self.cells - 1);
+        let frac = (s - lo as f64).clamp(0.0, 1.0);
+        AxisStencil {
+            lo,
+            hi: lo + 1,
+            w_lo: 1.0 - frac,
+            w_hi: frac,
+        }
+    }
+
+    /// The face nearest to `x`, `0..=n`: the support of the top-hat
+    /// derivative of the centre operator (Sec. III.D). A parcel between two
+    /// cell centres moves volume between those cells across this face.
+    #[inline]
+    pub fn nearest_face(&self, x: f64) -> u32 {
+        ((self.unit(x) + 0.5) as u32).min(self.cells)
+    }
+
+    /// Derivative of the centre operator at `x` with respect to `x` for the
+    /// lower and upper node (1/m): `(−1/h, +1/h)` between centres, `(0, 0)`
+    /// in the half cells next to the boundaries (where the operator is flat).
+    #[inline]
+    pub fn centre_derivative(&self, x: f64) -> (f64, f64) {
+        if self.cells == 1 {
+            return (0.0, 0.0);
+        }
+        let s = self.unit(x) - 0.5;
+        if s <= 0.0 || s >= (self.cells - 1) as f64 {
+            (0.0, 0.0)
+        } else {
+            (-self.inv_h, self.inv_h)
+        }
+    }
+
+    /// Derivative of the face operator at `x` (1/m): `(−1/h, +1/h)`.
+    #[inline]
+    pub fn face_derivative(&self, _x: f64) -> (f64, f64) {
+        (-self.inv_h, self.inv_h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn centre_operator_hand_values() {
+        let a = AxisMap::new(0.0, 0.1, 4);
+        // Between centres 0.05 and 0.15.
+        let s = a.centre(0.075);
+        assert_eq!((s.lo, s.hi), (0, 1));
+        assert!((s.w_lo - 0.75).abs() < 1e-14 && (s.w_hi - 0.25).abs() < 1e-14);
+        // In the half cell next to the lower wall: all to centre 0.
+        let s = a.centre(0.02);
+        assert_eq!((s.lo, s.w_lo, s.w_hi), (0, 1.0, 0.0));
+        // In the upper half cell: all to centre 3.
+        let s = a.centre(0.399);
+        assert_eq!((s.hi, s.w_hi), (3, 1.0));
+        assert_eq!(a.centre_derivative(0.02), (0.0, 0.0));
+        assert_eq!(a.centre_derivative(0.2), (-10.0, 10.0));
+    }
+
+    #[test]
+    fn face_operator_hand_values() {
+        let a = AxisMap::new(1.0, 0.5, 3);
+        let s = a.face(1.6);
+        assert_eq!((s.lo, s.hi), (1, 2));
+        assert!((s.w_hi - 0.2).abs() < 1e-14);
+        let s = a.face(2.5);
+        assert_eq!((s.lo, s.hi, s.w_hi), (2, 3, 1.0));
+        assert_eq!(a.nearest_face(1.0), 0);
+        assert_eq!(a.nearest_face(1.3), 1);
+        assert_eq!(a.nearest_face(2.5), 3);
+    }
+
+    #[test]
+    fn one_cell_axis_puts_everything_on_its_centre() {
+        let a = AxisMap::new(0.0, 1.0, 1);
+        for x in [0.0, 0.3, 0.5, 0.9, 1.0] {
+            let s = a.centre(x);
+            assert_eq!((s.lo, s.hi, s.w_lo, s.w_hi), (0, 0, 1.0, 0.0));
+        }
+    }
+
+    #[test]
+    fn outside_and_nan_positions_are_clamped_not_out_of_bounds() {
+        let a = AxisMap::new(0.0, 1.0, 5);
+        for x in [-3.0, 7.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let c = a.centre(x);
+            let f = a.face(x);
+            assert!(c.hi < 5 && f.hi <= 5 && a.nearest_face(x) <= 5);
+            assert!((c.w_lo + c.w_hi - 1.0).abs() < 1e-15);
+            assert!((f.w_lo + f.w_hi - 1.0).abs() < 1e-15);
+        }
+    }
+}

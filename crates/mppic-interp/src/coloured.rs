@@ -1,0 +1,151 @@
+//! Deterministic parallel scatter by colouring cell layers (see the crate
+//! docs): bit-for-bit the same sums for any number of threads.
+
+use std::marker::PhantomData;
+use std::ops::Range;
+
+use mppic_grid::Axis;
+use rayon::prelude::*;
+
+use crate::scatter::{for_each_flux_node, for_each_node, FluxWeights};
+use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
+
+/// One array the scatter adds into, with its z-layer stride (nodes per
+/// z-layer of its location: `nx·ny` for cells and x/y-faces, likewise for
+/// z-faces, whose layers are face layers).
+pub struct Target<'a> {
+    /// The values.
+    pub values: &'a mut [f64],
+    /// Nodes per z-layer.
+    pub layer_stride: usize,
+}
+
+impl<'a> Target<'a> {
+    /// A target for `set` on `interp`'s grid.
+    pub fn new(values: &'a mut [f64], interp: &Interpolator, set: OperatorSet) -> Self {
+        let d = interp.dims(set);
+        assert_eq!(values.len(), d[0] * d[1] * d[2], "target has the wrong length for {set:?}");
+        Self {
+            values,
+            layer_stride: d[0] * d[1],
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct RawTarget {
+    ptr: *mut f64,
+    len: usize,
+    layer_stride: usize,
+}
+
+// SAFETY: the pointers are only written through `LayerSink::add`, which
+// checks that the node lies in the z-window of its layer; windows of layers
+// of one colour are disjoint, and colours run one after another.
+unsafe impl Send for RawTarget {}
+unsafe impl Sync for RawTarget {}
+
+/// Writes of the parcels of one cell layer `k`: allowed only to node layers
+/// `k − 1 ..= k + 1` of each target.
+pub struct LayerSink<'a, const N: usize> {
+    targets: [RawTarget; N],
+    window: [Range<usize>; N],
+    _borrow: PhantomData<&'a mut [f64]>,
+}
+
+impl<const N: usize> LayerSink<'_, N> {
+    /// Add `value` to node `index` of target `target`.
+    ///
+    /// # Panics
+    /// When the node is outside the layer's window: the parcel was handed to
+    /// the wrong layer (parcels must be grouped by their cell's z-layer).
+    #[inline]
+    pub fn add(&mut self, target: usize, index: usize, value: f64) {
+        let t = self.targets[target];
+        assert!(
+            self.window[target].contains(&index) && index < t.len,
+            "scatter outside the layer window: parcels are not grouped by cell layer"
+        );
+        // SAFETY: in bounds (checked), and no other thread writes this
+        // window while this colour runs (see `RawTarget`).
+        unsafe { *t.ptr.add(index) += value }
+    }
+
+    /// Add `value · S_ζ` to the support of the parcel in `set` (Eq. 17/47).
+    #[inline]
+    pub fn scatter(
+        &mut self,
+        target: usize,
+        interp: &Interpolator,
+        set: OperatorSet,
+        st: &ParcelStencil,
+        value: f64,
+    ) {
+        for_each_node(interp, set, st, |n, w| self.add(target, n, w * value));
+    }
+
+    /// Add `value · W_ζ` to the flux nodes of the parcel (see
+    /// [`crate::scatter_flux`]).
+    #[inline]
+    pub fn scatter_flux(
+        &mut self,
+        target: usize,
+        interp: &Interpolator,
+        axis: Axis,
+        st: &ParcelStencil,
+        weights: &FluxWeights,
+        value: f64,
+    ) {
+        let w = weights.of(axis);
+        for_each_flux_node(interp, axis, st, |n, hat| {
+            self.add(target, n, w[n] * hat * value)
+        });
+    }
+}
+
+/// Runs a scatter over parcels grouped by cell z-layer, three colours in
+/// turn, the layers of a colour in parallel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ColouredScatter;
+
+impl ColouredScatter {
+    /// Call `per_layer(k, parcels_of_layer_k, sink)` for every z-layer `k`;
+    /// `layer_offsets[k]..layer_offsets[k + 1]` are the parcels in layer `k`
+    /// (`layer_offsets.len()` = layers + 1). The closure adds into `targets`
+    /// only through the sink.
+    pub fn run<const N: usize, F>(layer_offsets: &[usize], targets: [Target<'_>; N], per_layer: F)
+    where
+        F: Fn(usize, Range<usize>, &mut LayerSink<'_, N>) + Sync,
+    {
+        let layers = layer_offsets.len().saturating_sub(1);
+        let raw = targets.map(|t| RawTarget {
+            ptr: t.values.as_mut_ptr(),
+            len: t.values.len(),
+            layer_stride: t.layer_stride,
+        });
+        let run_layer = |k: usize| {
+            let window = raw.map(|t| {
+                let lo = k.saturating_sub(1) * t.layer_stride;
+                let hi = ((k + 2) * t.layer_stride).min(t.len);
+                lo..hi
+            });
+            let mut sink = LayerSink {
+                targets: raw,
+                window,
+                _borrow: PhantomData,
+            };
+            per_layer(k, layer_offsets[k]..layer_offsets[k + 1], &mut sink);
+        };
+        for colour in 0..3 {
+            let count = (layers + 2 - colour) / 3;
+            if layers <= colour {
+                continue;
+            }
+            (0..count)
+                .into_par_iter()
+                .map(|m| colour + 3 * m)
+                .filter(|&k| k < layers)
+                .for_each(run_layer);
+        }
+    }
+}

@@ -63,7 +63,14 @@ fn setup(sorted: bool) -> Setup {
 }
 
 fn map_and_back_sequential(s: &mut Setup) {
-    let Setup { interp, positions, volume, cell, faces, .. } = s;
+    let Setup {
+        interp,
+        positions,
+        volume,
+        cell,
+        faces,
+        ..
+    } = s;
     for (p, v) in positions.iter().zip(volume.iter()) {
         let st = interp.stencil(*p);
         scatter(interp, OperatorSet::Cell, &st, cell, *v);
@@ -133,7 +140,10 @@ fn bench(c: &mut Criterion) {
     group.bench_function("sorted/sequential", |b| {
         b.iter(|| map_and_back_sequential(black_box(&mut sorted)))
     });
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     group.bench_function("sorted/coloured/1-thread", |b| {
         b.iter(|| one.install(|| map_and_back_coloured(black_box(&mut sorted))))
     });

@@ -29,7 +29,10 @@ pub struct AxisMap {
 impl AxisMap {
     /// An axis of `cells` cells of size `h` (m) starting at `origin` (m).
     pub fn new(origin: f64, h: f64, cells: usize) -> Self {
-        assert!(cells >= 1 && h > 0.0, "an axis needs ≥ 1 cell of positive size");
+        assert!(
+            cells >= 1 && h > 0.0,
+            "an axis needs ≥ 1 cell of positive size"
+        );
         Self {
             origin,
             inv_h: 1.0 / h,

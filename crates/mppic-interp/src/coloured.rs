@@ -24,7 +24,11 @@ impl<'a> Target<'a> {
     /// A target for `set` on `interp`'s grid.
     pub fn new(values: &'a mut [f64], interp: &Interpolator, set: OperatorSet) -> Self {
         let d = interp.dims(set);
-        assert_eq!(values.len(), d[0] * d[1] * d[2], "target has the wrong length for {set:?}");
+        assert_eq!(
+            values.len(),
+            d[0] * d[1] * d[2],
+            "target has the wrong length for {set:?}"
+        );
         Self {
             values,
             layer_stride: d[0] * d[1],

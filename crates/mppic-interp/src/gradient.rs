@@ -14,7 +14,11 @@ pub fn centre_gradient_weights(
     position: DVec3,
 ) -> [DVec3; 8] {
     let p = position.to_array();
-    let d = [0, 1, 2].map(|a| interp.axis(mppic_grid::Axis::ALL[a]).centre_derivative(p[a]));
+    let d = [0, 1, 2].map(|a| {
+        interp
+            .axis(mppic_grid::Axis::ALL[a])
+            .centre_derivative(p[a])
+    });
     let [sx, sy, sz] = st.centre;
     let mut out = [DVec3::ZERO; 8];
     let mut n = 0;

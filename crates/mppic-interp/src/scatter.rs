@@ -121,7 +121,10 @@ pub fn for_each_flux_node(
     let (sb, sc) = (st.centre[b], st.centre[c]);
     for (kc, wc) in [(sc.lo, sc.w_lo), (sc.hi, sc.w_hi)] {
         for (kb, wb) in [(sb.lo, sb.w_lo), (sb.hi, sb.w_hi)] {
-            visit(base_a + kb as usize * strides[b] + kc as usize * strides[c], wb * wc);
+            visit(
+                base_a + kb as usize * strides[b] + kc as usize * strides[c],
+                wb * wc,
+            );
         }
     }
 }

@@ -7,12 +7,20 @@ use mppic_interp::coloured::Target;
 use mppic_interp::{scatter, ColouredScatter, Interpolator, OperatorSet};
 use rand::{Rng, SeedableRng};
 
-fn run(threads: usize, interp: &Interpolator, pos: &[DVec3], offsets: &[usize]) -> (Vec<f64>, Vec<f64>) {
+fn run(
+    threads: usize,
+    interp: &Interpolator,
+    pos: &[DVec3],
+    offsets: &[usize],
+) -> (Vec<f64>, Vec<f64>) {
     let dc = interp.dims(OperatorSet::Cell);
     let dz = interp.dims(OperatorSet::Face(Axis::Z));
     let mut cell = vec![0.0; dc.iter().product()];
     let mut zf = vec![0.0; dz.iter().product()];
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let targets = [
             Target::new(&mut cell, interp, OperatorSet::Cell),
@@ -22,7 +30,13 @@ fn run(threads: usize, interp: &Interpolator, pos: &[DVec3], offsets: &[usize]) 
             for n in range {
                 let st = interp.stencil(pos[n]);
                 sink.scatter(0, interp, OperatorSet::Cell, &st, 0.1 + n as f64 * 1e-3);
-                sink.scatter(1, interp, OperatorSet::Face(Axis::Z), &st, 1.0 / (1.0 + n as f64));
+                sink.scatter(
+                    1,
+                    interp,
+                    OperatorSet::Face(Axis::Z),
+                    &st,
+                    1.0 / (1.0 + n as f64),
+                );
             }
         });
     });
@@ -36,7 +50,13 @@ fn bitwise_independent_of_thread_count() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let ext = grid.extent();
     let mut pos: Vec<DVec3> = (0..20_000)
-        .map(|_| DVec3::new(rng.random::<f64>() * ext[0], rng.random::<f64>() * ext[1], rng.random::<f64>() * ext[2]))
+        .map(|_| {
+            DVec3::new(
+                rng.random::<f64>() * ext[0],
+                rng.random::<f64>() * ext[1],
+                rng.random::<f64>() * ext[2],
+            )
+        })
         .collect();
     pos.sort_by_key(|p| interp.cell_index(*p));
     let mut offsets = vec![0usize; grid.n(Axis::Z) + 1];
@@ -49,12 +69,26 @@ fn bitwise_independent_of_thread_count() {
     let one = run(1, &interp, &pos, &offsets);
     for threads in [2, 3, 4] {
         let many = run(threads, &interp, &pos, &offsets);
-        assert!(one.0.iter().zip(&many.0).all(|(a, b)| a.to_bits() == b.to_bits()));
-        assert!(one.1.iter().zip(&many.1).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(one
+            .0
+            .iter()
+            .zip(&many.0)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(one
+            .1
+            .iter()
+            .zip(&many.1)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
     }
     let mut seq = vec![0.0; grid.cell_count()];
     for (n, p) in pos.iter().enumerate() {
-        scatter(&interp, OperatorSet::Cell, &interp.stencil(*p), &mut seq, 0.1 + n as f64 * 1e-3);
+        scatter(
+            &interp,
+            OperatorSet::Cell,
+            &interp.stencil(*p),
+            &mut seq,
+            0.1 + n as f64 * 1e-3,
+        );
     }
     for (a, b) in seq.iter().zip(&one.0) {
         assert!((a - b).abs() < 1e-12 * a.abs().max(1.0));
@@ -71,9 +105,13 @@ fn parcels_in_the_wrong_layer_are_caught() {
     let pos = [DVec3::new(0.5, 0.5, 8.5)];
     let mut offsets = vec![1usize; 10];
     offsets[0] = 0;
-    ColouredScatter::run(&offsets, [Target::new(&mut cell, &interp, OperatorSet::Cell)], |_, range, sink| {
-        for n in range {
-            sink.scatter(0, &interp, OperatorSet::Cell, &interp.stencil(pos[n]), 1.0);
-        }
-    });
+    ColouredScatter::run(
+        &offsets,
+        [Target::new(&mut cell, &interp, OperatorSet::Cell)],
+        |_, range, sink| {
+            for n in range {
+                sink.scatter(0, &interp, OperatorSet::Cell, &interp.stencil(pos[n]), 1.0);
+            }
+        },
+    );
 }

@@ -9,8 +9,18 @@ use mppic_interp::{gather, scatter, Interpolator, OperatorSet};
 use proptest::prelude::*;
 
 fn grid_strategy() -> impl Strategy<Value = Grid> {
-    (1usize..7, 1usize..7, 1usize..7, 0.1f64..2.0, 0.1f64..2.0, 0.1f64..2.0, -1.0f64..1.0)
-        .prop_map(|(nx, ny, nz, hx, hy, hz, o)| Grid::new([nx, ny, nz], [hx, hy, hz], [o, -o, 0.5 * o]).unwrap())
+    (
+        1usize..7,
+        1usize..7,
+        1usize..7,
+        0.1f64..2.0,
+        0.1f64..2.0,
+        0.1f64..2.0,
+        -1.0f64..1.0,
+    )
+        .prop_map(|(nx, ny, nz, hx, hy, hz, o)| {
+            Grid::new([nx, ny, nz], [hx, hy, hz], [o, -o, 0.5 * o]).unwrap()
+        })
 }
 
 /// A position in the box: uniform, or snapped to a face/edge/corner lattice.
@@ -149,7 +159,13 @@ fn uniform_parcels_map_to_uniform_cell_fraction_up_to_the_walls() {
                     (k as f64 + 0.5) * h[2] / m as f64,
                 );
                 let st = interp.stencil(p);
-                scatter(&interp, OperatorSet::Cell, &st, &mut theta, volume / grid.cell_volume());
+                scatter(
+                    &interp,
+                    OperatorSet::Cell,
+                    &st,
+                    &mut theta,
+                    volume / grid.cell_volume(),
+                );
             }
         }
     }

@@ -1,2 +1,205 @@
-//! The mppic command line.
-fn main() {}
+//! The `mppic` command line.
+//!
+//! - `mppic run case.ron [--out DIR] [--threads N] [--end T]`
+//! - `mppic check case.ron`
+//!
+//! Exit codes: 0 success, 2 bad input, 1 a run that stopped on a diagnostic.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use mppic::output::Output;
+use mppic::run::{run_case, RunEnd};
+use mppic_core::CaseFile;
+
+#[derive(Parser)]
+#[command(
+    name = "mppic",
+    version,
+    about = "MP-PIC dense particle-flow solver (Snider 2001)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a case to its end time.
+    Run {
+        /// The case file (RON).
+        case: PathBuf,
+        /// Output folder (default: runs/<case name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// End time override (s).
+        #[arg(long)]
+        end: Option<f64>,
+    },
+    /// Validate a case and print what a run would do.
+    Check {
+        /// The case file (RON).
+        case: PathBuf,
+    },
+}
+
+fn load(path: &Path) -> Result<(CaseFile, String), ExitCode> {
+    let (case, text) = CaseFile::read(path).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })?;
+    case.validate(&text, path).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })?;
+    Ok((case, text))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check { case } => {
+            let (case, _) = match load(&case) {
+                Ok(c) => c,
+                Err(code) => return code,
+            };
+            let sim = match mppic_core::Simulation::new(case) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let g = sim.grid();
+            println!("case        {}", sim.case().name);
+            println!("cells       {:?} = {}", g.cells(), g.cell_count());
+            println!("parcels     {}", sim.parcels().len());
+            for (i, r) in sim.placement().iter().enumerate() {
+                println!(
+                    "region {i}    {} parcels, {:.2} particles/parcel, θp cell mean {:.4} (min {:.4}, max {:.4})",
+                    r.parcels, r.particles_per_parcel, r.cell_mean, r.cell_min, r.cell_max
+                );
+            }
+            println!("θp mapped   max {:.4}", sim.volume_fraction().max());
+            let steps = ((sim.case().time.end - sim.time()) / sim.dt()).round();
+            println!(
+                "steps       {steps} of {} s to {} s",
+                sim.dt(),
+                sim.case().time.end
+            );
+            ExitCode::SUCCESS
+        }
+        Command::Run {
+            case,
+            out,
+            threads,
+            end,
+        } => {
+            let (case_file, text) = match load(&case) {
+                Ok(c) => c,
+                Err(code) => return code,
+            };
+            if let Some(n) = threads {
+                if n == 0
+                    || rayon::ThreadPoolBuilder::new()
+                        .num_threads(n)
+                        .build_global()
+                        .is_err()
+                {
+                    eprintln!(
+                        "error: --threads {n}: cannot start that many threads (give at least 1)"
+                    );
+                    return ExitCode::from(2);
+                }
+            }
+            let end_time = end.unwrap_or(case_file.time.end);
+            if !(end_time.is_finite() && end_time > case_file.time.start) {
+                eprintln!(
+                    "error: --end {end_time} must be after the case's start time {} s",
+                    case_file.time.start
+                );
+                return ExitCode::from(2);
+            }
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&case_file.name));
+            let sim = match mppic_core::Simulation::new(case_file) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {}: {e}", case.display());
+                    return ExitCode::from(2);
+                }
+            };
+            let mut output = match Output::create(&out, &sim, &text) {
+                Ok(o) => o,
+                Err(e) => {
+                    eprintln!("error: output folder {}: {e}", out.display());
+                    return ExitCode::from(2);
+                }
+            };
+            let interrupted = Arc::new(AtomicBool::new(false));
+            {
+                let flag = interrupted.clone();
+                // SIGINT and SIGTERM: finish the step, close the recording.
+                let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+            }
+            let mut write_error = None;
+            let (sim, s, how) = run_case(sim, end_time, true, &interrupted, |sim, d| match output
+                .step(sim, d)
+            {
+                Ok(()) => std::ops::ControlFlow::Continue(()),
+                Err(e) => {
+                    write_error = Some(e);
+                    std::ops::ControlFlow::Break(())
+                }
+            });
+            if let Some(e) = write_error {
+                eprintln!("stopped: cannot write the recording: {e}");
+                return ExitCode::from(1);
+            }
+            if !matches!(how, RunEnd::Finished) {
+                // The last frame shows the state the run stopped in.
+                if let Err(e) = output.frame(&sim) {
+                    eprintln!("warning: could not write the last frame: {e}");
+                }
+            }
+            let frames = output.frames();
+            let path = match output.finish() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: closing the recording: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            println!(
+                "{} steps in {:.2} s ({:.3e} parcel-steps/s, {:.0} ns per parcel-step); {} parcels; mass imbalance {:.3e} kg; largest θp {:.4}; worst continuity residual {:.3e}; {} unconverged steps",
+                s.steps,
+                s.wall_seconds,
+                s.parcel_steps_per_second,
+                1e9 / s.parcel_steps_per_second.max(1e-300),
+                s.last.parcels,
+                s.mass_imbalance,
+                s.max_volume_fraction,
+                s.worst_continuity,
+                s.unconverged_steps
+            );
+            println!("recording: {} ({frames} frames)", path.display());
+            match how {
+                RunEnd::Finished => ExitCode::SUCCESS,
+                RunEnd::Interrupted => {
+                    println!("interrupted at t = {:.6} s (step {}); the recording is complete up to there", sim.time(), sim.step_count());
+                    ExitCode::from(130)
+                }
+                RunEnd::Failed(e) => {
+                    eprintln!("stopped: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+    }
+}

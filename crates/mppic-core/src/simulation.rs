@@ -1,0 +1,872 @@
+//! The coupled MP-PIC time step (Snider 2001, Secs. IV–V).
+//!
+//! One [`Simulation::step`], in order (old time n, new time n + 1; the
+//! parcels are sorted by cell and θpⁿ is mapped on entry):
+//!
+//! 1. **Drag** (Eqs. 29–31): each parcel's D from its old slip |u_fⁿ − u_pⁿ|
+//!    and θfⁿ interpolated to it (Eq. 20).
+//! 2. **Map to the face nodes** (Eqs. 47–48 with the product rule, Eq. 19):
+//!    the implicit drag, pressure share and explicit source of every
+//!    momentum node, the particle volume there, and the particle volume flux
+//!    through every face (the top hat), all with old-time parcel velocities.
+//! 3. **Fluid** (`mppic-fluid`): momentum and pressure solved implicitly
+//!    with the particles coupled, giving u_f^{n+1}, p^{n+1}, ∇p^{n+1}.
+//! 4. **Particle stress** (Eq. 33), when the case has a model: τ from θp —
+//!    from a predicted θp* (parcels moved with Eq. 38 alone and mapped) when
+//!    the predictor is on, else from θpⁿ — and ∇τ on the faces.
+//! 5. **Parcels** (Eqs. 37–43, 27): gather u_f^{n+1}, ∇p^{n+1}, ∇τ, θp and
+//!    Ūp at each parcel (Eqs. 20, 22), the split update with the limiter,
+//!    the move, walls and openings.
+//! 6. **Inlets, sort, map** (Eq. 17): feed new parcels, sort by cell, map
+//!    θp^{n+1}.
+//!
+//! The stress acts on the fluid only through the drag of the parcels it
+//! moved (next step): the unlimited ∇τ near close pack is astronomically
+//! large (ε ≈ 1e−7 in Eq. 33), and the limiter, not ∇τ, decides how far a
+//! packed parcel moves; putting the unlimited gradient into the fluid source
+//! (the last term of Eq. 48 taken literally) would push the fluid with a
+//! force no parcel feels. See `docs/time-step.md`.
+
+use std::time::Instant;
+
+use glam::DVec3;
+use mppic_fluid::{
+    Coupling, FaceCoupling, FluidSettings, FluidSolver, FluidState, PressureSolver, SolverControl,
+};
+use mppic_grid::{Axis, BoundaryLayout, CellField, FaceFields, Grid, Location};
+use mppic_interp::coloured::Target;
+use mppic_interp::{gather, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet};
+use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law};
+use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector};
+use mppic_particles::ledger::MassLedger;
+use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
+use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
+use mppic_particles::update::{
+    drag_velocity, update_velocity, Gathered, MeanVelocity, ParcelProperties, StepConstants,
+    StressStage,
+};
+use mppic_particles::walls::{move_parcel, MoveOutcome, WallReflection};
+use mppic_particles::{CellSort, DragInputs, DragLaw, DragModel, Parcels, Species, StressModel};
+use rayon::prelude::*;
+
+use crate::case::{CaseFile, FeedVelocity};
+
+/// Parcels per rayon task in the per-parcel passes.
+const CHUNK: usize = 2048;
+
+/// Why a simulation could not be set up or could not go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimulationError {
+    /// The case cannot be turned into a simulation.
+    #[error("case setup: {0}")]
+    Setup(String),
+    /// A field became NaN or infinite.
+    #[error("step {step} (t = {time:.6} s): {field} is not finite at {location}")]
+    NonFinite {
+        /// Step number.
+        step: u64,
+        /// Simulated time (s).
+        time: f64,
+        /// The field.
+        field: &'static str,
+        /// Where (cell or parcel).
+        location: String,
+    },
+    /// The fluid solver failed.
+    #[error("step {step}: fluid solver: {message}")]
+    Fluid {
+        /// Step number.
+        step: u64,
+        /// The solver's message.
+        message: String,
+    },
+}
+
+/// What one step did (recorded every step).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepDiagnostics {
+    /// Step number after the step (1 for the first).
+    pub step: u64,
+    /// Simulated time after the step (s).
+    pub time: f64,
+    /// The step (s).
+    pub dt: f64,
+    /// Parcels in the box.
+    pub parcels: usize,
+    /// Particle mass in the box (kg).
+    pub mass_inside: f64,
+    /// Particle mass fed in so far (kg).
+    pub mass_in: f64,
+    /// Particle mass gone out so far (kg).
+    pub mass_out: f64,
+    /// inside + out − in − initial (kg): zero to round-off.
+    pub mass_imbalance: f64,
+    /// Largest cell θp.
+    pub max_volume_fraction: f64,
+    /// The fluid solver's continuity residual (see `mppic_fluid::StepReport`).
+    pub continuity_residual: f64,
+    /// Largest fluid face speed (m/s).
+    pub max_fluid_velocity: f64,
+    /// Largest parcel speed (m/s).
+    pub max_parcel_velocity: f64,
+    /// max |u| Δt / h over fluid faces and parcels.
+    pub courant: f64,
+    /// Pressure iterations.
+    pub pressure_iterations: usize,
+    /// Momentum iterations (x, y, z).
+    pub momentum_iterations: [usize; 3],
+    /// Outer iterations.
+    pub outer_iterations: usize,
+    /// Whether the fluid solve converged.
+    pub converged: bool,
+    /// Parcels fed this step.
+    pub injected: usize,
+    /// Parcels that left this step.
+    pub left: usize,
+    /// Wall time of the step (s).
+    pub wall_seconds: f64,
+}
+
+/// The stress stage's state: only built when the case has a model.
+struct StressState {
+    model: StressModel,
+    stage: StressStage,
+    predictor: bool,
+    tau: CellField,
+    gradient: FaceFields,
+    predicted: CellField,
+    statistics: Option<CellStatistics>,
+    mean: Option<MeanVelocityState>,
+}
+
+/// Σ S n m u and Σ S n m per face set, and their ratio Ūp.
+struct MeanVelocityState {
+    momentum: FaceFields,
+    mass: FaceFields,
+    velocity: FaceFields,
+}
+
+/// A running case: grid, parcels, fluid and everything the step reuses.
+pub struct Simulation {
+    case: CaseFile,
+    grid: Grid,
+    boundary: BoundaryLayout,
+    interp: Interpolator,
+    flux_weights: FluxWeights,
+    species: Vec<Species>,
+    walls: WallReflection,
+    /// The parcels, sorted by cell.
+    parcels: Parcels,
+    sorter: CellSort,
+    layer_offsets: Vec<usize>,
+    fluid: FluidSolver,
+    fluid_state: FluidState,
+    coupling: Coupling,
+    theta_p: CellField,
+    drag: Vec<f64>,
+    outcome: Vec<MoveOutcome>,
+    stress: Option<StressState>,
+    injectors: Vec<Injector>,
+    ledger: MassLedger,
+    placement: Vec<PlacementReport>,
+    time: f64,
+    step: u64,
+    dt: f64,
+    gravity: DVec3,
+    last: StepDiagnostics,
+}
+
+impl Simulation {
+    /// Build a simulation from a validated case.
+    pub fn new(case: CaseFile) -> Result<Self, SimulationError> {
+        let setup = |e: String| SimulationError::Setup(e);
+        let d = &case.domain;
+        let grid =
+            Grid::from_extent(d.cells, d.size, d.origin).map_err(|e| setup(e.to_string()))?;
+        let boundary =
+            BoundaryLayout::new(&grid, case.patches()).map_err(|e| setup(e.to_string()))?;
+        let interp = Interpolator::new(&grid);
+        let flux_weights = FluxWeights::new(&grid, &boundary);
+        let species = case.species.clone();
+        let species_index = |name: &str| {
+            species
+                .iter()
+                .position(|s| s.name == name)
+                .map(|i| i as u16)
+        };
+        let mut parcels = Parcels::new();
+        let mut placement = Vec::new();
+        for r in &case.initial {
+            let spec = PlacementSpec {
+                region: BoxRegion {
+                    min: r.min,
+                    max: r.max,
+                },
+                volume_fraction: r.volume_fraction,
+                parcel_count: r.parcels,
+                species: species_index(&r.species)
+                    .ok_or_else(|| setup(format!("unknown species {}", r.species)))?,
+                velocity: r.velocity,
+                pattern: r.placement,
+            };
+            placement.push(
+                place(&grid, &species, &spec, &mut parcels).map_err(|e| setup(e.to_string()))?,
+            );
+        }
+        let s = &case.solver;
+        let control = |t: crate::case::ToleranceConfig| SolverControl {
+            relative_tolerance: t.relative,
+            absolute_tolerance: t.absolute,
+            max_iterations: t.max_iterations,
+        };
+        let settings = FluidSettings {
+            convection_blend: s.convection_blend,
+            momentum: control(s.momentum),
+            pressure: control(s.pressure),
+            outer_iterations: s.outer_iterations,
+            outer_tolerance: s.outer_tolerance,
+            pressure_solver: PressureSolver::MultigridCg,
+            ..FluidSettings::default()
+        };
+        let fluid = FluidSolver::new(
+            &grid,
+            &boundary,
+            mppic_fluid::FluidProperties {
+                density: case.fluid.density,
+            },
+            settings,
+        )
+        .map_err(|e| setup(e.to_string()))?;
+        let stress = case.stress.as_ref().map(|cfg| {
+            let needs_mean = cfg.limiter.mean_velocity != MeanVelocity::Zero;
+            StressState {
+                model: cfg.model,
+                stage: StressStage {
+                    limiter: cfg.limiter,
+                    close_pack: cfg.model.close_pack(),
+                },
+                predictor: cfg.predictor,
+                tau: CellField::zeros(&grid),
+                gradient: FaceFields::zeros(&grid),
+                predicted: CellField::zeros(&grid),
+                statistics: cfg.model.needs_statistics().then(CellStatistics::new),
+                mean: needs_mean.then(|| MeanVelocityState {
+                    momentum: FaceFields::zeros(&grid),
+                    mass: FaceFields::zeros(&grid),
+                    velocity: FaceFields::zeros(&grid),
+                }),
+            }
+        });
+        let mut injectors = Vec::new();
+        for inj in &case.injection {
+            let patch = boundary
+                .patches()
+                .iter()
+                .position(|p| p.name == inj.patch)
+                .ok_or_else(|| setup(format!("unknown patch {}", inj.patch)))?;
+            let spec = InjectionSpec {
+                patch: patch as u16,
+                species: species_index(&inj.species)
+                    .ok_or_else(|| setup(format!("unknown species {}", inj.species)))?,
+                volume_fraction: inj.volume_fraction,
+                velocity: match inj.velocity {
+                    FeedVelocity::LocalGas => InjectionVelocity::LocalGas,
+                    FeedVelocity::Fixed(speed) => {
+                        let side = boundary.patches()[patch].side;
+                        let mut v = [0.0; 3];
+                        v[side.axis().index()] = -side.outward_sign() * speed;
+                        InjectionVelocity::Fixed { velocity: v }
+                    }
+                },
+                particles_per_parcel: inj.particles_per_parcel,
+                seed: inj.seed,
+            };
+            injectors.push(
+                Injector::new(&grid, &boundary, &species, spec)
+                    .map_err(|e| setup(e.to_string()))?,
+            );
+        }
+        let ledger = MassLedger::new(&parcels, &species);
+        let walls = case.walls;
+        let mut sim = Self {
+            dt: case.time.step,
+            time: case.time.start,
+            gravity: DVec3::from_array(case.gravity),
+            fluid_state: FluidState::at_rest(&grid),
+            coupling: Coupling::zeros(&grid),
+            theta_p: CellField::zeros(&grid),
+            layer_offsets: vec![0; grid.n(Axis::Z) + 1],
+            drag: Vec::new(),
+            outcome: Vec::new(),
+            sorter: CellSort::new(),
+            step: 0,
+            last: StepDiagnostics::default(),
+            case,
+            grid,
+            boundary,
+            interp,
+            flux_weights,
+            species,
+            walls,
+            parcels,
+            fluid,
+            stress,
+            injectors,
+            ledger,
+            placement,
+        };
+        sim.sort_and_map();
+        sim.last = sim.diagnostics_now();
+        Ok(sim)
+    }
+
+    /// The case this simulation runs.
+    pub fn case(&self) -> &CaseFile {
+        &self.case
+    }
+    /// The grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+    /// The boundary layout.
+    pub fn boundary(&self) -> &BoundaryLayout {
+        &self.boundary
+    }
+    /// The parcels (sorted by cell).
+    pub fn parcels(&self) -> &Parcels {
+        &self.parcels
+    }
+    /// The species table.
+    pub fn species(&self) -> &[Species] {
+        &self.species
+    }
+    /// The fluid state (velocity, pressure, pressure gradient).
+    pub fn fluid(&self) -> &FluidState {
+        &self.fluid_state
+    }
+    /// The mapped particle volume fraction θp at cell centres (Eq. 17).
+    pub fn volume_fraction(&self) -> &CellField {
+        &self.theta_p
+    }
+    /// The particle stress τ (Pa), when the case has a model.
+    pub fn stress(&self) -> Option<&CellField> {
+        self.stress.as_ref().map(|s| &s.tau)
+    }
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+    /// The time step (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// The mass ledger.
+    pub fn ledger(&self) -> &MassLedger {
+        &self.ledger
+    }
+    /// What the initial placement realised, per region.
+    pub fn placement(&self) -> &[PlacementReport] {
+        &self.placement
+    }
+    /// The diagnostics of the last step (or of the initial state).
+    pub fn last_diagnostics(&self) -> &StepDiagnostics {
+        &self.last
+    }
+    /// The interpolation operators.
+    pub fn interpolator(&self) -> &Interpolator {
+        &self.interp
+    }
+
+    /// Sort parcels by cell, rebuild the layer offsets, map θp (Eq. 17).
+    fn sort_and_map(&mut self) {
+        self.sorter.sort(&self.grid, &mut self.parcels);
+        let per_layer = self.grid.n(Axis::X) * self.grid.n(Axis::Y);
+        let offsets = self.sorter.cell_offsets();
+        for (k, o) in self.layer_offsets.iter_mut().enumerate() {
+            *o = offsets[k * per_layer];
+        }
+        let omega = self.grid.cell_volume();
+        self.theta_p.fill(0.0);
+        let interp = &self.interp;
+        let parcels = &self.parcels;
+        ColouredScatter::run(
+            &self.layer_offsets,
+            [Target::new(
+                self.theta_p.as_mut_slice(),
+                interp,
+                OperatorSet::Cell,
+            )],
+            |_, range, sink| {
+                for n in range {
+                    let st = interp.stencil(parcels.position[n]);
+                    sink.scatter(
+                        0,
+                        interp,
+                        OperatorSet::Cell,
+                        &st,
+                        parcels.parcel_volume(n) / omega,
+                    );
+                }
+            },
+        );
+    }
+
+    /// Step 1: each parcel's drag coefficient D (1/s), Eqs. (29)–(31).
+    fn compute_drag(&mut self) {
+        let fluid = &self.case.fluid;
+        match self.case.drag {
+            DragModel::Snider2001 => self.drag_pass(Snider2001Law {
+                fluid_density: fluid.density,
+                fluid_viscosity: fluid.viscosity,
+            }),
+            DragModel::HinderedStokes => self.drag_pass(HinderedStokesLaw {
+                fluid_viscosity: fluid.viscosity,
+            }),
+            DragModel::Constant { coefficient } => self.drag_pass(ConstantLaw { coefficient }),
+        }
+    }
+
+    fn drag_pass<L: DragLaw>(&mut self, law: L) {
+        let n = self.parcels.len();
+        self.drag.resize(n, 0.0);
+        let interp = &self.interp;
+        let parcels = &self.parcels;
+        let species = &self.species;
+        let theta = self.theta_p.as_slice();
+        let velocity = &self.fluid_state.velocity;
+        self.drag
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, out)| {
+                for (i, d) in out.iter_mut().enumerate() {
+                    let n = c * CHUNK + i;
+                    let st = interp.stencil(parcels.position[n]);
+                    let uf = gather_faces(interp, &st, velocity);
+                    let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
+                    *d = law.coefficient(&DragInputs {
+                        particle_density: species[parcels.species[n] as usize].density,
+                        radius: parcels.radius[n],
+                        fluid_fraction: (1.0 - theta_p).max(MIN_FLUID_FRACTION),
+                        slip_speed: (uf - parcels.velocity[n]).length(),
+                    });
+                }
+            });
+    }
+
+    /// Step 2: the face-node sums of Eqs. (47)–(48) (see docs/interfaces.md).
+    fn map_coupling(&mut self) {
+        self.coupling.clear();
+        let dt = self.dt;
+        let g = self.gravity.to_array();
+        let interp = &self.interp;
+        let weights = &self.flux_weights;
+        let parcels = &self.parcels;
+        let species = &self.species;
+        let drag = &self.drag;
+        let Coupling { x, y, z } = &mut self.coupling;
+        let [x0, x1, x2, x3, x4, x5, x6] = coupling_targets(x, interp, Axis::X);
+        let [y0, y1, y2, y3, y4, y5, y6] = coupling_targets(y, interp, Axis::Y);
+        let [z0, z1, z2, z3, z4, z5, z6] = coupling_targets(z, interp, Axis::Z);
+        let targets = [
+            x0, x1, x2, x3, x4, x5, x6, y0, y1, y2, y3, y4, y5, y6, z0, z1, z2, z3, z4, z5, z6,
+        ];
+        ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
+            for n in range {
+                let st = interp.stencil(parcels.position[n]);
+                let rho = species[parcels.species[n] as usize].density;
+                let volume = parcels.parcel_volume(n); // n V
+                let d = drag[n];
+                let ddt = (d * dt).min(1e300);
+                let w_old = 1.0 / (1.0 + ddt);
+                let u = parcels.velocity[n].to_array();
+                for axis in Axis::ALL {
+                    let a = axis.index();
+                    let base = 7 * a;
+                    let set = OperatorSet::Face(axis);
+                    let explicit = (u[a] + dt * g[a]) * w_old;
+                    let mass = rho * volume;
+                    sink.scatter(base, interp, set, &st, mass * d * w_old);
+                    sink.scatter(base + 1, interp, set, &st, volume * w_old);
+                    sink.scatter(base + 2, interp, set, &st, mass * d * explicit);
+                    sink.scatter(base + 3, interp, set, &st, volume);
+                    sink.scatter_flux(base + 4, interp, axis, &st, weights, volume * ddt * w_old);
+                    sink.scatter_flux(
+                        base + 5,
+                        interp,
+                        axis,
+                        &st,
+                        weights,
+                        volume * dt * w_old / rho,
+                    );
+                    sink.scatter_flux(base + 6, interp, axis, &st, weights, volume * explicit);
+                }
+            }
+        });
+    }
+
+    /// The local mass-averaged old-time parcel velocity on the face nodes,
+    /// Ūp = Σ S n m u / Σ S n m (for the limiter, Eqs. 40–41).
+    fn map_mean_velocity(&mut self) {
+        let Some(mean) = self.stress.as_mut().and_then(|s| s.mean.as_mut()) else {
+            return;
+        };
+        mean.momentum.fill(0.0);
+        mean.mass.fill(0.0);
+        let interp = &self.interp;
+        let parcels = &self.parcels;
+        let species = &self.species;
+        let targets = [
+            Target::new(
+                mean.momentum.x.as_mut_slice(),
+                interp,
+                OperatorSet::Face(Axis::X),
+            ),
+            Target::new(
+                mean.momentum.y.as_mut_slice(),
+                interp,
+                OperatorSet::Face(Axis::Y),
+            ),
+            Target::new(
+                mean.momentum.z.as_mut_slice(),
+                interp,
+                OperatorSet::Face(Axis::Z),
+            ),
+            Target::new(
+                mean.mass.x.as_mut_slice(),
+                interp,
+                OperatorSet::Face(Axis::X),
+            ),
+            Target::new(
+                mean.mass.y.as_mut_slice(),
+                interp,
+                OperatorSet::Face(Axis::Y),
+            ),
+            Target::new(
+                mean.mass.z.as_mut_slice(),
+                interp,
+                OperatorSet::Face(Axis::Z),
+            ),
+        ];
+        ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
+            for n in range {
+                let st = interp.stencil(parcels.position[n]);
+                let mass = parcels.parcel_mass(n, species);
+                let u = parcels.velocity[n].to_array();
+                for axis in Axis::ALL {
+                    let a = axis.index();
+                    sink.scatter(a, interp, OperatorSet::Face(axis), &st, mass * u[a]);
+                    sink.scatter(3 + a, interp, OperatorSet::Face(axis), &st, mass);
+                }
+            }
+        });
+        for axis in Axis::ALL {
+            let (m, _) = mean.momentum.component(axis);
+            let (w, _) = mean.mass.component(axis);
+            let (v, _) = mean.velocity.component_mut(axis);
+            for ((v, m), w) in v.iter_mut().zip(m).zip(w) {
+                *v = if *w > 0.0 { m / w } else { 0.0 };
+            }
+        }
+    }
+
+    /// Step 4: τ and ∇τ, from the predicted θp* when the predictor is on.
+    fn compute_stress(&mut self) -> Result<(), SimulationError> {
+        let Some(stress) = self.stress.as_mut() else {
+            return Ok(());
+        };
+        if let Some(stats) = stress.statistics.as_mut() {
+            stats.accumulate(&self.grid, &self.parcels, &self.species, &self.sorter);
+        }
+        let source = if stress.predictor {
+            // θp*: parcels moved with Eq. (38) (new fluid, no stress), kept in
+            // the box, mapped with Eq. (17).
+            let omega = self.grid.cell_volume();
+            let lo = DVec3::from_array(self.grid.origin());
+            let hi = DVec3::from_array(self.grid.upper());
+            stress.predicted.fill(0.0);
+            let step = StepConstants {
+                dt: self.dt,
+                gravity: self.gravity,
+            };
+            let field = stress.predicted.as_mut_slice();
+            for n in 0..self.parcels.len() {
+                let st = self.interp.stencil(self.parcels.position[n]);
+                let uf = gather_faces(&self.interp, &st, &self.fluid_state.velocity);
+                let gp = gather_faces(&self.interp, &st, &self.fluid_state.pressure_gradient);
+                let rho = self.species[self.parcels.species[n] as usize].density;
+                let u = drag_velocity(self.parcels.velocity[n], rho, self.drag[n], uf, gp, &step);
+                let x = (self.parcels.position[n] + self.dt * u).clamp(lo, hi);
+                let st = self.interp.stencil(x);
+                scatter(
+                    &self.interp,
+                    OperatorSet::Cell,
+                    &st,
+                    field,
+                    self.parcels.parcel_volume(n) / omega,
+                );
+            }
+            &stress.predicted
+        } else {
+            &self.theta_p
+        };
+        fill_stress(
+            &stress.model,
+            source,
+            stress.statistics.as_ref(),
+            &mut stress.tau,
+        )
+        .map_err(|e| SimulationError::Setup(e.to_string()))?;
+        stress_gradient(&self.grid, &stress.tau, &mut stress.gradient);
+        Ok(())
+    }
+
+    /// Step 5: the split velocity update, the move, walls and openings.
+    fn update_parcels(&mut self) {
+        let n = self.parcels.len();
+        self.outcome.clear();
+        self.outcome.resize(n, MoveOutcome::Inside);
+        let interp = &self.interp;
+        let grid = &self.grid;
+        let boundary = &self.boundary;
+        let walls = &self.walls;
+        let species = &self.species;
+        let drag = &self.drag;
+        let theta = self.theta_p.as_slice();
+        let fluid = &self.fluid_state;
+        let stress = self.stress.as_ref();
+        let step = StepConstants {
+            dt: self.dt,
+            gravity: self.gravity,
+        };
+        let dt = self.dt;
+        let Parcels {
+            position,
+            velocity,
+            radius,
+            species: kind,
+            ..
+        } = &mut self.parcels;
+        let (radius, kind) = (&*radius, &*kind);
+        position
+            .par_chunks_mut(CHUNK)
+            .zip(velocity.par_chunks_mut(CHUNK))
+            .zip(self.outcome.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((pos, vel), out))| {
+                for i in 0..pos.len() {
+                    let n = c * CHUNK + i;
+                    let st = interp.stencil(pos[i]);
+                    let mut gathered = Gathered {
+                        fluid_velocity: gather_faces(interp, &st, &fluid.velocity),
+                        pressure_gradient: gather_faces(interp, &st, &fluid.pressure_gradient),
+                        ..Gathered::default()
+                    };
+                    let stage = stress.map(|s| {
+                        gathered.stress_gradient = gather_faces(interp, &st, &s.gradient);
+                        gathered.volume_fraction = gather(interp, OperatorSet::Cell, &st, theta);
+                        if let Some(mean) = &s.mean {
+                            gathered.mean_velocity = gather_faces(interp, &st, &mean.velocity);
+                        }
+                        &s.stage
+                    });
+                    let parcel = ParcelProperties {
+                        density: species[kind[n] as usize].density,
+                        radius: radius[n],
+                    };
+                    let u = update_velocity(vel[i], parcel, drag[n], &gathered, &step, stage);
+                    let (x, v, outcome) = move_parcel(grid, boundary, walls, pos[i], u, dt);
+                    pos[i] = x;
+                    vel[i] = v;
+                    out[i] = outcome;
+                }
+            });
+    }
+
+    /// Remove parcels that left; their mass goes to the outflow.
+    fn remove_exited(&mut self) -> usize {
+        let mut left = 0;
+        let mut n = self.parcels.len();
+        // Walk backwards so swap_remove never moves an unvisited parcel.
+        while n > 0 {
+            n -= 1;
+            if let MoveOutcome::Left { .. } = self.outcome[n] {
+                self.ledger.outflow += self.parcels.parcel_mass(n, &self.species);
+                self.parcels.swap_remove(n);
+                left += 1;
+            }
+        }
+        left
+    }
+
+    /// Advance one time step.
+    pub fn step(&mut self) -> Result<StepDiagnostics, SimulationError> {
+        let started = Instant::now();
+        self.compute_drag();
+        self.map_coupling();
+        self.map_mean_velocity();
+        let report = self
+            .fluid
+            .step(
+                &mut self.fluid_state,
+                &self.coupling,
+                self.gravity.to_array(),
+                self.dt,
+            )
+            .map_err(|e| SimulationError::Fluid {
+                step: self.step + 1,
+                message: e.to_string(),
+            })?;
+        self.compute_stress()?;
+        self.update_parcels();
+        let left = self.remove_exited();
+        let mut injected = 0;
+        for injector in &mut self.injectors {
+            let interp = &self.interp;
+            let velocity = &self.fluid_state.velocity;
+            injected += injector.inject(
+                &self.species,
+                self.dt,
+                |p| gather_faces(interp, &interp.stencil(p), velocity),
+                &mut self.parcels,
+                &mut self.ledger,
+            );
+        }
+        self.sort_and_map();
+        self.step += 1;
+        self.time = self.case.time.start + self.step as f64 * self.dt;
+        let mut diag = self.diagnostics_now();
+        diag.continuity_residual = report.continuity_residual;
+        diag.pressure_iterations = report.pressure_iterations;
+        diag.momentum_iterations = report.momentum_iterations;
+        diag.outer_iterations = report.outer_iterations;
+        diag.converged = report.converged;
+        diag.injected = injected;
+        diag.left = left;
+        diag.wall_seconds = started.elapsed().as_secs_f64();
+        self.last = diag;
+        self.check_finite()?;
+        Ok(diag)
+    }
+
+    fn diagnostics_now(&mut self) -> StepDiagnostics {
+        self.ledger.recount(&self.parcels, &self.species);
+        let h = self.grid.spacing();
+        let hmin = h[0].min(h[1]).min(h[2]);
+        let max_face = |f: &FaceFields| {
+            [f.x.as_slice(), f.y.as_slice(), f.z.as_slice()]
+                .iter()
+                .flat_map(|s| s.iter())
+                .fold(0.0f64, |m, v| m.max(v.abs()))
+        };
+        let max_fluid = max_face(&self.fluid_state.velocity);
+        let max_parcel = self
+            .parcels
+            .velocity
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.length()));
+        StepDiagnostics {
+            step: self.step,
+            time: self.time,
+            dt: self.dt,
+            parcels: self.parcels.len(),
+            mass_inside: self.ledger.inside,
+            mass_in: self.ledger.inflow,
+            mass_out: self.ledger.outflow,
+            mass_imbalance: self.ledger.imbalance(),
+            max_volume_fraction: self.theta_p.max(),
+            max_fluid_velocity: max_fluid,
+            max_parcel_velocity: max_parcel,
+            courant: max_fluid.max(max_parcel) * self.dt / hmin,
+            converged: true,
+            ..StepDiagnostics::default()
+        }
+    }
+
+    fn check_finite(&self) -> Result<(), SimulationError> {
+        let bad = |field: &'static str, location: String| SimulationError::NonFinite {
+            step: self.step,
+            time: self.time,
+            field,
+            location,
+        };
+        if let Some(c) = self.theta_p.first_non_finite() {
+            return Err(bad("particle volume fraction", format!("cell {c:?}")));
+        }
+        if let Some(c) = self.fluid_state.pressure.first_non_finite() {
+            return Err(bad("pressure", format!("cell {c:?}")));
+        }
+        for (name, f) in [
+            (
+                "fluid velocity (x)",
+                self.fluid_state.velocity.x.first_non_finite(),
+            ),
+            (
+                "fluid velocity (y)",
+                self.fluid_state.velocity.y.first_non_finite(),
+            ),
+            (
+                "fluid velocity (z)",
+                self.fluid_state.velocity.z.first_non_finite(),
+            ),
+        ] {
+            if let Some(c) = f {
+                return Err(bad(name, format!("face {c:?}")));
+            }
+        }
+        if let Some(n) = self.parcels.velocity.iter().position(|v| !v.is_finite()) {
+            return Err(bad(
+                "parcel velocity",
+                format!("parcel {n} at {:?}", self.parcels.position[n]),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Smallest θf the drag sees (θf^−2.65 stays finite past close pack).
+const MIN_FLUID_FRACTION: f64 = 0.05;
+
+/// The staggered vector field at a parcel: each component from its own face
+/// set (Eqs. 20, 22).
+#[inline]
+pub fn gather_faces(
+    interp: &Interpolator,
+    st: &mppic_interp::ParcelStencil,
+    f: &FaceFields,
+) -> DVec3 {
+    DVec3::new(
+        gather(interp, OperatorSet::Face(Axis::X), st, f.x.as_slice()),
+        gather(interp, OperatorSet::Face(Axis::Y), st, f.y.as_slice()),
+        gather(interp, OperatorSet::Face(Axis::Z), st, f.z.as_slice()),
+    )
+}
+
+fn coupling_targets<'a, L: Location>(
+    c: &'a mut FaceCoupling<L>,
+    interp: &Interpolator,
+    axis: Axis,
+) -> [Target<'a>; 7] {
+    let set = OperatorSet::Face(axis);
+    let FaceCoupling {
+        drag,
+        pressure_volume,
+        source,
+        particle_volume,
+        flux_drag,
+        flux_pressure,
+        flux_explicit,
+    } = c;
+    [
+        Target::new(drag.as_mut_slice(), interp, set),
+        Target::new(pressure_volume.as_mut_slice(), interp, set),
+        Target::new(source.as_mut_slice(), interp, set),
+        Target::new(particle_volume.as_mut_slice(), interp, set),
+        Target::new(flux_drag.as_mut_slice(), interp, set),
+        Target::new(flux_pressure.as_mut_slice(), interp, set),
+        Target::new(flux_explicit.as_mut_slice(), interp, set),
+    ]
+}

@@ -1,0 +1,96 @@
+//! Measure the pressure solvers on the 7-point operator of the problem B
+//! grids with a factor-3 coefficient jump across the mid plane (z), one
+//! reference cell pinned: iterations and ms to a relative residual of 1e-8.
+//!
+//! `cargo run -p mppic-fluid --release --example pressure_solvers`
+
+use std::time::Instant;
+
+use mppic_fluid::{PressureSolver, PressureSystem, SolverControl};
+
+fn main() {
+    let control = SolverControl {
+        relative_tolerance: 1e-8,
+        absolute_tolerance: 0.0,
+        max_iterations: 5000,
+    };
+    let args: Vec<String> = std::env::args().collect();
+    let with_cholesky = args.iter().any(|a| a == "--cholesky");
+    for dims in [[40, 40, 80], [50, 50, 90], [15, 15, 40], [24, 24, 14]] {
+        let mut kinds = vec![PressureSolver::MultigridCg, PressureSolver::JacobiCg];
+        if with_cholesky {
+            kinds.push(PressureSolver::SparseCholesky);
+        }
+        for kind in kinds {
+            let mut sys = PressureSystem::new(dims, kind).unwrap();
+            let [nx, ny, nz] = dims;
+            let h = [0.1 / nx as f64, 0.1 / ny as f64, 0.2 / nz as f64];
+            let op = &mut sys.op;
+            for k in 0..nz {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let c = i + nx * (j + ny * k);
+                        let s = if k >= nz / 2 { 3.0 } else { 1.0 };
+                        if i + 1 < nx {
+                            op.cx[c] = s * h[1] * h[2] / h[0];
+                        }
+                        if j + 1 < ny {
+                            op.cy[c] = s * h[0] * h[2] / h[1];
+                        }
+                        if k + 1 < nz {
+                            op.cz[c] = if k + 1 == nz / 2 { 2.0 } else { s } * h[0] * h[1] / h[2];
+                        }
+                    }
+                }
+            }
+            for k in 0..nz {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let c = i + nx * (j + ny * k);
+                        let mut s = op.cx[c] + op.cy[c] + op.cz[c];
+                        if i > 0 {
+                            s += op.cx[c - 1];
+                        }
+                        if j > 0 {
+                            s += op.cy[c - nx];
+                        }
+                        if k > 0 {
+                            s += op.cz[c - nx * ny];
+                        }
+                        op.diag[c] = s;
+                    }
+                }
+            }
+            op.diag[0] *= 2.0; // the reference-cell tie
+            let n = nx * ny * nz;
+            // A compatible right-hand side with a smooth and a rough part.
+            let mut b: Vec<f64> = (0..n)
+                .map(|c| ((c as f64) * 0.37).sin() + ((c / (nx * ny)) as f64 * 0.2).cos())
+                .collect();
+            let mean = b.iter().sum::<f64>() / n as f64;
+            b.iter_mut().for_each(|v| *v -= mean);
+            let t0 = Instant::now();
+            let ok = sys.prepare();
+            let setup = t0.elapsed().as_secs_f64() * 1e3;
+            let mut x = vec![0.0; n];
+            let t1 = Instant::now();
+            let out = sys.solve(&b, &mut x, &control);
+            let solve = t1.elapsed().as_secs_f64() * 1e3;
+            // Second solve (warm caches, same operator).
+            x.fill(0.0);
+            let t2 = Instant::now();
+            let out2 = sys.solve(&b, &mut x, &control);
+            let solve2 = t2.elapsed().as_secs_f64() * 1e3;
+            println!(
+                "{:?} {:>12?}: ok={ok} levels={} setup {setup:7.2} ms, solve {solve:8.2} ms / {solve2:8.2} ms, {} it, rel res {:.1e} (conv {})",
+                dims,
+                kind,
+                sys.multigrid_depth(),
+                out.iterations,
+                out2.residual / out2.initial_residual,
+                out2.converged
+            );
+            let _ = out;
+        }
+    }
+}

@@ -1,0 +1,1009 @@
+//! The SIMPLEC step: momentum assembly (Eqs. 44–50), Jacobi momentum
+//! solves, pressure correction from mixture-volume continuity.
+
+use faer::sparse::{SparseRowMat, SymbolicSparseRowMat};
+use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Side};
+
+use crate::pressure::{dot, PressureSystem, SolveOutcome};
+use crate::{
+    Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, StepReport,
+};
+
+/// What a face node is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum NodeKind {
+    /// Interior face: unknown velocity, control volume one cell.
+    Interior,
+    /// Open boundary face with a fixed pressure: unknown velocity, control
+    /// volume half a cell, ∇p from the boundary pressure over h/2.
+    Pressure,
+    /// Wall or velocity inlet: fixed flux.
+    Fixed,
+}
+
+/// Direction marker of the diagonal entry in `entry_dir`.
+const DIAG: u8 = u8::MAX;
+
+/// One face set (the nodes of one momentum component) with its matrix and
+/// scratch.
+#[derive(Debug)]
+struct FaceSet {
+    axis: usize,
+    dims: [usize; 3],
+    strides: [usize; 3],
+    /// Cells along the axis.
+    n_axis: usize,
+    /// Cell size along the axis (m).
+    h: f64,
+    /// Face area (m²).
+    area: f64,
+    kind: Vec<NodeKind>,
+    /// Open fraction (1 for interior faces, 0 for walls).
+    open: Vec<f64>,
+    /// Boundary pressure of pressure nodes (Pa).
+    boundary_pressure: Vec<f64>,
+    /// Fixed volume flow of fixed nodes along +axis (m³/s): A·f·(±U).
+    fixed_flow: Vec<f64>,
+    /// Control volume Ω_ζ (m³).
+    omega: Vec<f64>,
+    /// Adjacent cells (lower, upper); `usize::MAX` where none.
+    cells: Vec<[usize; 2]>,
+    // --- per step ---
+    theta: Vec<f64>,
+    /// Pressure coefficient Ω − G (m³).
+    c: Vec<f64>,
+    /// a_P − Σ a_nb (kg/s).
+    a_sum: Vec<f64>,
+    /// SIMPLEC d = c / (a_P − Σ a_nb) (m³ s/kg).
+    d: Vec<f64>,
+    /// Everything but the pressure and deferred-correction terms (N).
+    base_rhs: Vec<f64>,
+    rhs: Vec<f64>,
+    grad: Vec<f64>,
+    /// BiCGSTAB scratch.
+    work: [Vec<f64>; 8],
+    /// Diagonal coefficient a_P (kg/s).
+    a_p: Vec<f64>,
+    /// Copies of the matrix structure (row pointers, columns).
+    row_ptr: Vec<usize>,
+    col_idx: Vec<usize>,
+    /// Momentum matrix (row-major), structure fixed at construction.
+    mat: SparseRowMat<usize, f64>,
+    /// Which neighbour each stored entry is (2·axis + upper) or `DIAG`.
+    entry_dir: Vec<u8>,
+    /// |ṁ| through the CV face towards each stored neighbour (kg/s), for
+    /// the deferred correction.
+    entry_flux: Vec<f64>,
+}
+
+#[inline]
+fn node_ijk(index: usize, dims: [usize; 3]) -> [usize; 3] {
+    [
+        index % dims[0],
+        (index / dims[0]) % dims[1],
+        index / (dims[0] * dims[1]),
+    ]
+}
+
+#[inline]
+fn lin(ijk: [usize; 3], dims: [usize; 3]) -> usize {
+    ijk[0] + dims[0] * (ijk[1] + dims[1] * ijk[2])
+}
+
+impl FaceSet {
+    fn new(grid: &Grid, boundary: &BoundaryLayout, axis: usize) -> Result<Self, FluidError> {
+        let cells_dims = grid.cells();
+        let mut dims = cells_dims;
+        dims[axis] += 1;
+        let strides = [1, dims[0], dims[0] * dims[1]];
+        let n = dims.iter().product::<usize>();
+        let ax = mppic_grid::Axis::ALL[axis];
+        let h = grid.h(ax);
+        let area = grid.face_area(ax);
+        let vol = grid.cell_volume();
+        let n_axis = cells_dims[axis];
+        let [pa, pb] = ax.others();
+        let (lower_side, upper_side) = match axis {
+            0 => (Side::XMin, Side::XMax),
+            1 => (Side::YMin, Side::YMax),
+            _ => (Side::ZMin, Side::ZMax),
+        };
+        for side in [lower_side, upper_side] {
+            let (na, nb, _) = boundary.side_faces(side);
+            if na != grid.n(pa) || nb != grid.n(pb) {
+                return Err(FluidError::BoundaryMismatch(format!(
+                    "side {} has {na} × {nb} faces, the grid {} × {}",
+                    side.name(),
+                    grid.n(pa),
+                    grid.n(pb)
+                )));
+            }
+        }
+        let mut kind = vec![NodeKind::Interior; n];
+        let mut open = vec![1.0; n];
+        let mut boundary_pressure = vec![0.0; n];
+        let mut fixed_flow = vec![0.0; n];
+        let mut omega = vec![vol; n];
+        let mut cells = vec![[usize::MAX; 2]; n];
+        for (idx, cell_pair) in cells.iter_mut().enumerate() {
+            let ijk = node_ijk(idx, dims);
+            let ia = ijk[axis];
+            if ia > 0 {
+                let mut c = ijk;
+                c[axis] = ia - 1;
+                cell_pair[0] = lin(c, cells_dims);
+            }
+            if ia < n_axis {
+                cell_pair[1] = lin(ijk, cells_dims);
+            }
+            if ia == 0 || ia == n_axis {
+                let side = if ia == 0 { lower_side } else { upper_side };
+                omega[idx] = 0.5 * vol;
+                let face = boundary.face(side, ijk[pa.index()], ijk[pb.index()]);
+                let k = boundary.kind_of(face);
+                let f = face.open_fraction;
+                // Into the box is +axis on the lower side, −axis on the upper.
+                let inward = if ia == 0 { 1.0 } else { -1.0 };
+                match k {
+                    BoundaryKind::Wall => {
+                        kind[idx] = NodeKind::Fixed;
+                        open[idx] = 0.0;
+                    }
+                    _ if f <= 0.0 => {
+                        kind[idx] = NodeKind::Fixed;
+                        open[idx] = 0.0;
+                    }
+                    BoundaryKind::PressureOpening { pressure }
+                    | BoundaryKind::PressureInlet { pressure } => {
+                        kind[idx] = NodeKind::Pressure;
+                        open[idx] = f;
+                        boundary_pressure[idx] = pressure;
+                    }
+                    BoundaryKind::VelocityInlet {
+                        superficial_velocity,
+                    } => {
+                        kind[idx] = NodeKind::Fixed;
+                        open[idx] = f;
+                        fixed_flow[idx] = inward * area * f * superficial_velocity;
+                    }
+                }
+            }
+        }
+        // Momentum matrix structure: unknown rows have the diagonal and every
+        // neighbour in the set; fixed rows only the diagonal.
+        let mut row_ptr = Vec::with_capacity(n + 1);
+        let mut col_idx = Vec::with_capacity(7 * n);
+        let mut entry_dir = Vec::with_capacity(7 * n);
+        row_ptr.push(0);
+        for idx in 0..n {
+            if kind[idx] != NodeKind::Fixed {
+                let ijk = node_ijk(idx, dims);
+                for b in (0..3).rev() {
+                    if ijk[b] > 0 {
+                        col_idx.push(idx - strides[b]);
+                        entry_dir.push(2 * b as u8);
+                    }
+                }
+                col_idx.push(idx);
+                entry_dir.push(DIAG);
+                for b in 0..3 {
+                    if ijk[b] + 1 < dims[b] {
+                        col_idx.push(idx + strides[b]);
+                        entry_dir.push(2 * b as u8 + 1);
+                    }
+                }
+            } else {
+                col_idx.push(idx);
+                entry_dir.push(DIAG);
+            }
+            row_ptr.push(col_idx.len());
+        }
+        let nnz = col_idx.len();
+        let symbolic =
+            SymbolicSparseRowMat::new_checked(n, n, row_ptr.clone(), None, col_idx.clone());
+        let mat = SparseRowMat::new(symbolic, vec![0.0; nnz]);
+        Ok(Self {
+            axis,
+            dims,
+            strides,
+            n_axis,
+            h,
+            area,
+            kind,
+            open,
+            boundary_pressure,
+            fixed_flow,
+            omega,
+            cells,
+            theta: vec![1.0; n],
+            c: vec![0.0; n],
+            a_sum: vec![0.0; n],
+            d: vec![0.0; n],
+            base_rhs: vec![0.0; n],
+            rhs: vec![0.0; n],
+            grad: vec![0.0; n],
+            work: std::array::from_fn(|_| vec![0.0; n]),
+            a_p: vec![1.0; n],
+            row_ptr,
+            col_idx,
+            mat,
+            entry_dir,
+            entry_flux: vec![0.0; nnz],
+        })
+    }
+
+    fn len(&self) -> usize {
+        self.kind.len()
+    }
+
+    /// θf, c, the old flux per area; fixed-node velocities. Returns the
+    /// number of clamped nodes.
+    fn prepare(
+        &mut self,
+        cv: &CouplingView<'_>,
+        u: &mut [f64],
+        phi: &mut [f64],
+        min_theta: f64,
+    ) -> usize {
+        let mut clamped = 0;
+        for idx in 0..self.len() {
+            let om = self.omega[idx];
+            let mut th = 1.0 - cv.particle_volume[idx] / om;
+            if th < min_theta {
+                th = min_theta;
+                clamped += 1;
+            }
+            th = th.min(1.0);
+            self.theta[idx] = th;
+            self.c[idx] = (om - cv.pressure_volume[idx]).max(min_theta * om).min(om);
+            if self.kind[idx] == NodeKind::Fixed {
+                let f = self.open[idx];
+                u[idx] = if f > 0.0 {
+                    self.fixed_flow[idx] / (self.area * f * th)
+                } else {
+                    0.0
+                };
+            }
+            phi[idx] = self.open[idx] * th * u[idx];
+        }
+        clamped
+    }
+
+    /// Outward mass flux (kg/s) through the CV face of node `idx` towards
+    /// direction (`b`, `upper`); `None` for the CV face that is the
+    /// boundary face itself (own axis at a boundary node).
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn cv_face_flux(
+        &self,
+        idx: usize,
+        ijk: [usize; 3],
+        b: usize,
+        upper: bool,
+        rho: f64,
+        geom: &Geometry,
+        phi: &[Vec<f64>; 3],
+    ) -> Option<f64> {
+        let a = self.axis;
+        let ia = ijk[a];
+        if b == a {
+            let s = self.strides[a];
+            if upper {
+                let p = &phi[a];
+                (ia < self.n_axis).then(|| rho * self.area * 0.5 * (p[idx] + p[idx + s]))
+            } else {
+                let p = &phi[a];
+                (ia > 0).then(|| -rho * self.area * 0.5 * (p[idx - s] + p[idx]))
+            }
+        } else {
+            let other_dims = geom.set_dims[b];
+            let other = &phi[b];
+            let c = 3 - a - b;
+            let half_area = 0.5 * geom.spacing[a] * geom.spacing[c];
+            let mut sum = 0.0;
+            let mut node = ijk;
+            node[b] = if upper { ijk[b] + 1 } else { ijk[b] };
+            if ia > 0 {
+                node[a] = ia - 1;
+                sum += other[lin(node, other_dims)];
+            }
+            if ia < self.n_axis {
+                node[a] = ia;
+                sum += other[lin(node, other_dims)];
+            }
+            let m = rho * half_area * sum;
+            Some(if upper { m } else { -m })
+        }
+    }
+}
+
+/// Grid geometry needed for the cross-set fluxes.
+#[derive(Debug, Clone, Copy)]
+struct Geometry {
+    set_dims: [[usize; 3]; 3],
+    spacing: [f64; 3],
+}
+
+/// The fluid solver: owns the grid topology, the assembled structures and
+/// all scratch, so that [`FluidSolver::step`] does not allocate after the
+/// first step (the `SparseCholesky` option excepted).
+#[derive(Debug)]
+pub struct FluidSolver {
+    cells: [usize; 3],
+    cell_volume: f64,
+    props: FluidProperties,
+    settings: FluidSettings,
+    sets: [FaceSet; 3],
+    /// Old fluid volume flux per face area f θf uⁿ (m/s), per face set.
+    phi: [Vec<f64>; 3],
+    geom: Geometry,
+    pinned: bool,
+    pressure: PressureSystem,
+    div: Vec<f64>,
+    rhs_p: Vec<f64>,
+    p_corr: Vec<f64>,
+}
+
+impl FluidSolver {
+    /// Build the solver for `grid` with its `boundary` layout.
+    pub fn new(
+        grid: &Grid,
+        boundary: &BoundaryLayout,
+        props: FluidProperties,
+        settings: FluidSettings,
+    ) -> Result<Self, FluidError> {
+        let bad = |what, requirement, value| FluidError::BadParameter {
+            what,
+            requirement,
+            value,
+        };
+        if !(props.density.is_finite() && props.density > 0.0) {
+            return Err(bad("fluid density", "positive and finite", props.density));
+        }
+        if !(0.0..=1.0).contains(&settings.convection_blend) {
+            return Err(bad(
+                "convection blend",
+                "in [0, 1]",
+                settings.convection_blend,
+            ));
+        }
+        if !(settings.min_fluid_fraction > 0.0 && settings.min_fluid_fraction <= 1.0) {
+            return Err(bad(
+                "minimum fluid fraction",
+                "in (0, 1]",
+                settings.min_fluid_fraction,
+            ));
+        }
+        for (what, c) in [
+            ("momentum", settings.momentum),
+            ("pressure", settings.pressure),
+        ] {
+            if !(c.relative_tolerance >= 0.0 && c.absolute_tolerance >= 0.0) {
+                return Err(bad(what, "given non-negative tolerances", f64::NAN));
+            }
+        }
+        if settings.outer_tolerance.is_nan() || settings.outer_tolerance < 0.0 {
+            return Err(bad(
+                "outer tolerance",
+                "non-negative",
+                settings.outer_tolerance,
+            ));
+        }
+        let sets = [
+            FaceSet::new(grid, boundary, 0)?,
+            FaceSet::new(grid, boundary, 1)?,
+            FaceSet::new(grid, boundary, 2)?,
+        ];
+        let n = grid.cell_count();
+        let pressure = PressureSystem::new(grid.cells(), settings.pressure_solver)?;
+        let pinned = !sets.iter().any(|s| s.kind.contains(&NodeKind::Pressure));
+        let phi = [
+            vec![0.0; sets[0].len()],
+            vec![0.0; sets[1].len()],
+            vec![0.0; sets[2].len()],
+        ];
+        let geom = Geometry {
+            set_dims: [sets[0].dims, sets[1].dims, sets[2].dims],
+            spacing: grid.spacing(),
+        };
+        Ok(Self {
+            phi,
+            geom,
+            cells: grid.cells(),
+            cell_volume: grid.cell_volume(),
+            props,
+            settings,
+            sets,
+            pinned,
+            pressure,
+            div: vec![0.0; n],
+            rhs_p: vec![0.0; n],
+            p_corr: vec![0.0; n],
+        })
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &FluidSettings {
+        &self.settings
+    }
+
+    /// Whether the pressure level is pinned at cell 0 (no pressure boundary).
+    pub fn is_pinned(&self) -> bool {
+        self.pinned
+    }
+
+    /// The pressure system (operator of the last step, solver).
+    pub fn pressure_system(&self) -> &PressureSystem {
+        &self.pressure
+    }
+
+    /// Advance the fluid by `dt` (s) under `gravity` (m/s²) with the
+    /// particle sums `coupling`. `state` holds the old velocity and pressure
+    /// on entry (the pressure is the initial guess) and the new ones on
+    /// exit. A solve that misses its tolerance is reported in
+    /// [`StepReport::converged`], not as an error.
+    pub fn step(
+        &mut self,
+        state: &mut FluidState,
+        coupling: &Coupling,
+        gravity: [f64; 3],
+        dt: f64,
+    ) -> Result<StepReport, FluidError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(FluidError::BadParameter {
+                what: "time step",
+                requirement: "positive and finite",
+                value: dt,
+            });
+        }
+        if let Some(g) = gravity.iter().find(|g| !g.is_finite()) {
+            return Err(FluidError::BadParameter {
+                what: "gravity",
+                requirement: "finite",
+                value: *g,
+            });
+        }
+        self.check_state(state)?;
+        coupling.x.check("coupling.x", self.sets[0].dims)?;
+        coupling.y.check("coupling.y", self.sets[1].dims)?;
+        coupling.z.check("coupling.z", self.sets[2].dims)?;
+        let views = [coupling.x.view(), coupling.y.view(), coupling.z.view()];
+        let rho = self.props.density;
+        let min_theta = self.settings.min_fluid_fraction;
+
+        // θf, c, old fluxes.
+        let mut clamped = 0;
+        for (a, set) in self.sets.iter_mut().enumerate() {
+            let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
+            clamped += set.prepare(&views[a], u, &mut self.phi[a], min_theta);
+        }
+        // Momentum coefficients and the pressure operator.
+        for a in 0..3 {
+            let (u_old, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
+            self.sets[a]
+                .assemble_momentum(&views[a], u_old, gravity[a], dt, rho, &self.geom, &self.phi);
+        }
+        self.assemble_pressure(&views);
+        let pressure_ok = self.pressure.prepare();
+
+        let mut report = StepReport {
+            outer_iterations: 0,
+            momentum_iterations: [0; 3],
+            pressure_iterations: 0,
+            momentum_residual: f64::INFINITY,
+            continuity_residual: f64::INFINITY,
+            pressure_residual: f64::NAN,
+            clamped_faces: clamped,
+            converged: false,
+        };
+        let mut all_solves_ok = pressure_ok;
+        let blend = self.settings.convection_blend;
+        for outer in 1..=self.settings.outer_iterations.max(1) {
+            report.outer_iterations = outer;
+            // Momentum with the current pressure → u*.
+            for a in 0..3 {
+                let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
+                let set = &mut self.sets[a];
+                set.pressure_gradient(state.pressure.as_slice());
+                set.build_rhs(u, blend);
+                let (it, ok) = set.solve_momentum(u, &self.settings.momentum);
+                report.momentum_iterations[a] += it;
+                all_solves_ok &= ok;
+            }
+            // Continuity of the mixture volume → pressure correction.
+            self.divergence(&views, state);
+            for (r, d) in self.rhs_p.iter_mut().zip(&self.div) {
+                *r = -d;
+            }
+            self.p_corr.fill(0.0);
+            let outcome: SolveOutcome =
+                self.pressure
+                    .solve(&self.rhs_p, &mut self.p_corr, &self.settings.pressure);
+            report.pressure_iterations += outcome.iterations;
+            report.pressure_residual = if outcome.initial_residual > 0.0 {
+                outcome.residual / outcome.initial_residual
+            } else {
+                0.0
+            };
+            let pressure_converged = outcome.converged && pressure_ok;
+            if !outcome.residual.is_finite() {
+                return Err(FluidError::Diverged { outer });
+            }
+            // Correct u and p.
+            for a in 0..3 {
+                let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
+                self.sets[a].correct(u, &self.p_corr);
+            }
+            for (p, dp) in state.pressure.as_mut_slice().iter_mut().zip(&self.p_corr) {
+                *p += dp;
+            }
+            // Outer residual with the corrected fields.
+            let mut num = 0.0f64;
+            let mut den = 0.0f64;
+            for a in 0..3 {
+                let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
+                let set = &mut self.sets[a];
+                set.pressure_gradient(state.pressure.as_slice());
+                set.build_rhs(u, blend);
+                let (n, d) = set.residual(u);
+                num = num.max(n);
+                den = den.max(d);
+            }
+            report.momentum_residual = if den > 0.0 { num / den } else { 0.0 };
+            if !report.momentum_residual.is_finite() {
+                return Err(FluidError::Diverged { outer });
+            }
+            if report.momentum_residual <= self.settings.outer_tolerance && pressure_converged {
+                report.converged = all_solves_ok;
+                break;
+            }
+            if outer == self.settings.outer_iterations.max(1) {
+                report.converged = false;
+            }
+        }
+        // Final continuity and the pressure gradient on every face.
+        self.divergence(&views, state);
+        let scale = dt / self.cell_volume;
+        report.continuity_residual = self.div.iter().fold(0.0f64, |m, d| m.max(d.abs())) * scale;
+        for a in 0..3 {
+            let set = &mut self.sets[a];
+            set.pressure_gradient(state.pressure.as_slice());
+            set.extrapolate_gradient();
+            let (g, _) = state
+                .pressure_gradient
+                .component_mut(mppic_grid::Axis::ALL[a]);
+            g.copy_from_slice(&set.grad);
+        }
+        Ok(report)
+    }
+
+    fn check_state(&self, state: &FluidState) -> Result<(), FluidError> {
+        let cells = self.cells;
+        if state.pressure.dims() != cells {
+            return Err(FluidError::Shape {
+                what: "state.pressure",
+                expected: cells,
+                got: state.pressure.dims(),
+            });
+        }
+        if let Some(at) = state.pressure.first_non_finite() {
+            return Err(FluidError::NonFinite {
+                what: "state",
+                field: "pressure",
+                at,
+            });
+        }
+        for a in 0..3 {
+            let ax = mppic_grid::Axis::ALL[a];
+            let (u, dims) = state.velocity.component(ax);
+            if dims != self.sets[a].dims {
+                return Err(FluidError::Shape {
+                    what: "state.velocity",
+                    expected: self.sets[a].dims,
+                    got: dims,
+                });
+            }
+            if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+                return Err(FluidError::NonFinite {
+                    what: "state",
+                    field: "velocity",
+                    at: node_ijk(i, dims),
+                });
+            }
+            let (_, gd) = state.pressure_gradient.component(ax);
+            if gd != self.sets[a].dims {
+                return Err(FluidError::Shape {
+                    what: "state.pressure_gradient",
+                    expected: self.sets[a].dims,
+                    got: gd,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The assembled momentum matrix of face set `axis` (0 = x, 1 = y,
+    /// 2 = z) of the last step: rows of fixed nodes are identity rows.
+    pub fn momentum_matrix(&self, axis: usize) -> faer::sparse::SparseRowMatRef<'_, usize, f64> {
+        self.sets[axis].mat.as_ref()
+    }
+
+    /// Mixture volume flow out of every cell (m³/s) into `self.div`, with
+    /// the current velocities and the gradients stored in the sets.
+    fn divergence(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
+        self.div.fill(0.0);
+        for a in 0..3 {
+            let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
+            let set = &self.sets[a];
+            let cv = &views[a];
+            let inv_h = 1.0 / set.h;
+            for idx in 0..set.len() {
+                let q = set.mixture_flow(idx, u[idx], cv, inv_h);
+                let [lo, up] = set.cells[idx];
+                if lo != usize::MAX {
+                    self.div[lo] += q;
+                }
+                if up != usize::MAX {
+                    self.div[up] -= q;
+                }
+            }
+        }
+    }
+
+    /// Face coefficients K_ζ/h of the 7-point pressure-correction operator.
+    fn assemble_pressure(&mut self, views: &[CouplingView<'_>; 3]) {
+        let op = &mut self.pressure.op;
+        op.cx.fill(0.0);
+        op.cy.fill(0.0);
+        op.cz.fill(0.0);
+        op.diag.fill(0.0);
+        for a in 0..3 {
+            let set = &self.sets[a];
+            let cv = &views[a];
+            let inv_h = 1.0 / set.h;
+            for idx in 0..set.len() {
+                let coeff = match set.kind[idx] {
+                    NodeKind::Fixed => continue,
+                    NodeKind::Interior | NodeKind::Pressure => {
+                        let k = (set.area * set.open[idx] * set.theta[idx]
+                            + cv.flux_drag[idx] * inv_h)
+                            * set.d[idx]
+                            + cv.flux_pressure[idx] * inv_h;
+                        k * inv_h
+                    }
+                };
+                let [lo, up] = set.cells[idx];
+                if set.kind[idx] == NodeKind::Interior {
+                    let c = match a {
+                        0 => &mut op.cx,
+                        1 => &mut op.cy,
+                        _ => &mut op.cz,
+                    };
+                    c[lo] = coeff;
+                } else {
+                    let cell = if lo != usize::MAX { lo } else { up };
+                    op.diag[cell] += 2.0 * coeff;
+                }
+            }
+        }
+        let [nx, ny, nz] = op.dims;
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = i + nx * (j + ny * k);
+                    let mut s = op.cx[c] + op.cy[c] + op.cz[c];
+                    if i > 0 {
+                        s += op.cx[c - 1];
+                    }
+                    if j > 0 {
+                        s += op.cy[c - nx];
+                    }
+                    if k > 0 {
+                        s += op.cz[c - nx * ny];
+                    }
+                    op.diag[c] += s;
+                }
+            }
+        }
+        if self.pinned {
+            // Dirichlet tie of the correction at cell 0: with a compatible
+            // right-hand side (Σ = 0) it forces p'_0 = 0 exactly.
+            let tie = if op.diag[0] > 0.0 { op.diag[0] } else { 1.0 };
+            op.diag[0] += tie;
+        }
+    }
+}
+
+impl FaceSet {
+    /// Mixture volume flow (m³/s) along +axis through node `idx`.
+    #[inline]
+    fn mixture_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {
+        match self.kind[idx] {
+            NodeKind::Fixed => self.fixed_flow[idx],
+            _ => {
+                self.area * self.open[idx] * self.theta[idx] * u
+                    + (cv.flux_explicit[idx] + cv.flux_drag[idx] * u
+                        - cv.flux_pressure[idx] * self.grad[idx])
+                        * inv_h
+            }
+        }
+    }
+
+    /// Matrix values, a_P, d and the pressure-free right-hand side
+    /// (Eq. 44 with Eqs. 45, 48, 50).
+    #[allow(clippy::too_many_arguments)]
+    fn assemble_momentum(
+        &mut self,
+        cv: &CouplingView<'_>,
+        u_old: &[f64],
+        g: f64,
+        dt: f64,
+        rho: f64,
+        geom: &Geometry,
+        phi: &[Vec<f64>; 3],
+    ) {
+        let a = self.axis;
+        let n = self.len();
+        for idx in 0..n {
+            let start = self.row_ptr[idx];
+            let end = self.row_ptr[idx + 1];
+            if self.kind[idx] == NodeKind::Fixed {
+                self.mat.val_mut()[start] = 1.0;
+                self.a_p[idx] = 1.0;
+                self.a_sum[idx] = 1.0;
+                self.d[idx] = 0.0;
+                self.base_rhs[idx] = 0.0;
+                continue;
+            }
+            let th = self.theta[idx];
+            let om = self.omega[idx];
+            let inertia = rho * th * om / dt;
+            // Diagonal: inertia + implicit drag (Eq. 50). A molecular
+            // viscosity would add its face conductances here and to the
+            // neighbours below.
+            let mut a_p = inertia + cv.drag[idx];
+            let mut a_nb_sum = 0.0;
+            let ijk = node_ijk(idx, self.dims);
+            let mut diag_pos = start;
+            for pos in start..end {
+                let dir = self.entry_dir[pos];
+                if dir == DIAG {
+                    diag_pos = pos;
+                    continue;
+                }
+                let b = (dir / 2) as usize;
+                let upper = dir % 2 == 1;
+                let m = self
+                    .cv_face_flux(idx, ijk, b, upper, rho, geom, phi)
+                    .unwrap_or(0.0);
+                // Upwind (Eq. 45): an inflow face couples to the neighbour.
+                let a_nb = (-m).max(0.0);
+                a_p += a_nb;
+                a_nb_sum += a_nb;
+                self.mat.val_mut()[pos] = -a_nb;
+                self.entry_flux[pos] = m.abs();
+            }
+            // Cross-axis CV faces on the domain boundary: inflow brings zero
+            // tangential momentum.
+            for b in 0..3 {
+                if b == a {
+                    continue;
+                }
+                if ijk[b] + 1 == self.dims[b] {
+                    if let Some(m) = self.cv_face_flux(idx, ijk, b, true, rho, geom, phi) {
+                        a_p += (-m).max(0.0);
+                    }
+                }
+                if ijk[b] == 0 {
+                    if let Some(m) = self.cv_face_flux(idx, ijk, b, false, rho, geom, phi) {
+                        a_p += (-m).max(0.0);
+                    }
+                }
+            }
+            self.mat.val_mut()[diag_pos] = a_p;
+            self.a_p[idx] = a_p;
+            let s = a_p - a_nb_sum;
+            self.a_sum[idx] = s;
+            self.d[idx] = self.c[idx] / s;
+            self.base_rhs[idx] = inertia * u_old[idx] + cv.source[idx] + rho * th * om * g;
+        }
+    }
+
+    /// ∇p on the unknown nodes from cell pressures and boundary pressures.
+    fn pressure_gradient(&mut self, p: &[f64]) {
+        let inv_h = 1.0 / self.h;
+        for idx in 0..self.len() {
+            let [lo, up] = self.cells[idx];
+            self.grad[idx] = match self.kind[idx] {
+                NodeKind::Fixed => 0.0,
+                NodeKind::Interior => (p[up] - p[lo]) * inv_h,
+                NodeKind::Pressure => {
+                    let pb = self.boundary_pressure[idx];
+                    if lo == usize::MAX {
+                        (p[up] - pb) * 2.0 * inv_h
+                    } else {
+                        (pb - p[lo]) * 2.0 * inv_h
+                    }
+                }
+            };
+        }
+    }
+
+    /// Fixed nodes take the gradient of the first interior face along the
+    /// axis (constant extrapolation); 0 when the axis has one cell.
+    fn extrapolate_gradient(&mut self) {
+        let s = self.strides[self.axis];
+        for idx in 0..self.len() {
+            if self.kind[idx] != NodeKind::Fixed {
+                continue;
+            }
+            let ia = node_ijk(idx, self.dims)[self.axis];
+            self.grad[idx] = if self.n_axis < 2 {
+                0.0
+            } else if ia == 0 {
+                self.grad[idx + s]
+            } else {
+                self.grad[idx - s]
+            };
+        }
+    }
+
+    /// Right-hand side with the current pressure gradient and the deferred
+    /// central-difference correction evaluated at `u`.
+    fn build_rhs(&mut self, u: &[f64], blend: f64) {
+        for idx in 0..self.len() {
+            if self.kind[idx] == NodeKind::Fixed {
+                self.rhs[idx] = u[idx];
+                continue;
+            }
+            let mut r = self.base_rhs[idx] - self.c[idx] * self.grad[idx];
+            if blend > 0.0 {
+                let mut dc = 0.0;
+                let up = u[idx];
+                for pos in self.row_ptr[idx]..self.row_ptr[idx + 1] {
+                    if self.entry_dir[pos] != DIAG {
+                        dc += self.entry_flux[pos] * (u[self.col_idx[pos]] - up);
+                    }
+                }
+                r -= 0.5 * blend * dc;
+            }
+            self.rhs[idx] = r;
+        }
+    }
+
+    /// y = A x with the momentum matrix.
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let vals = self.mat.val();
+        for (idx, yi) in y.iter_mut().enumerate() {
+            let mut v = 0.0;
+            for pos in self.row_ptr[idx]..self.row_ptr[idx + 1] {
+                v += vals[pos] * x[self.col_idx[pos]];
+            }
+            *yi = v;
+        }
+    }
+
+    /// Scale of the momentum terms: max over unknown nodes of
+    /// |b| + |c ∇p| + a_P |u| (N).
+    fn momentum_scale(&self, u: &[f64]) -> f64 {
+        let mut den = 0.0f64;
+        for idx in 0..self.len() {
+            if self.kind[idx] != NodeKind::Fixed {
+                den = den.max(
+                    self.base_rhs[idx].abs()
+                        + (self.c[idx] * self.grad[idx]).abs()
+                        + (self.a_p[idx] * u[idx]).abs(),
+                );
+            }
+        }
+        den
+    }
+
+    /// BiCGSTAB with a Jacobi preconditioner on the momentum system,
+    /// stopping on max |r| ≤ rel · scale (the outer residual's measure) or
+    /// ≤ abs. Returns (iterations, converged).
+    fn solve_momentum(&mut self, u: &mut [f64], control: &crate::SolverControl) -> (usize, bool) {
+        let scale = self.momentum_scale(u);
+        let target = (control.relative_tolerance * scale).max(control.absolute_tolerance);
+        let n = self.len();
+        let mut w = std::mem::take(&mut self.work);
+        let [r, rhat, p, v, y, sv, z, t] = &mut w;
+        self.apply(u, r);
+        for i in 0..n {
+            r[i] = self.rhs[i] - r[i];
+        }
+        let maxabs = |x: &[f64]| x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut res = maxabs(r);
+        let mut it = 0;
+        let mut ok = res <= target;
+        if !ok && res.is_finite() {
+            rhat.copy_from_slice(r);
+            p.fill(0.0);
+            v.fill(0.0);
+            let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+            while it < control.max_iterations {
+                it += 1;
+                let rho_new = dot(rhat, r);
+                if rho_new == 0.0 || !rho_new.is_finite() {
+                    break;
+                }
+                let beta = (rho_new / rho) * (alpha / omega);
+                rho = rho_new;
+                for i in 0..n {
+                    p[i] = r[i] + beta * (p[i] - omega * v[i]);
+                    y[i] = p[i] / self.a_p[i];
+                }
+                self.apply(y, v);
+                let rv = dot(rhat, v);
+                if rv == 0.0 || !rv.is_finite() {
+                    break;
+                }
+                alpha = rho / rv;
+                for i in 0..n {
+                    u[i] += alpha * y[i];
+                    sv[i] = r[i] - alpha * v[i];
+                }
+                res = maxabs(sv);
+                if res <= target {
+                    r.copy_from_slice(sv);
+                    ok = true;
+                    break;
+                }
+                for i in 0..n {
+                    z[i] = sv[i] / self.a_p[i];
+                }
+                self.apply(z, t);
+                let tt = dot(t, t);
+                omega = if tt > 0.0 { dot(t, sv) / tt } else { 0.0 };
+                for i in 0..n {
+                    u[i] += omega * z[i];
+                    r[i] = sv[i] - omega * t[i];
+                }
+                res = maxabs(r);
+                if res <= target {
+                    ok = true;
+                    break;
+                }
+                if omega == 0.0 || !res.is_finite() {
+                    break;
+                }
+            }
+        }
+        self.work = w;
+        (it, ok && res.is_finite())
+    }
+
+    /// u ← u − d ∇p′ on the unknown nodes (p′ = 0 on pressure boundaries).
+    fn correct(&self, u: &mut [f64], p_corr: &[f64]) {
+        let inv_h = 1.0 / self.h;
+        for idx in 0..self.len() {
+            let [lo, up] = self.cells[idx];
+            let g = match self.kind[idx] {
+                NodeKind::Fixed => continue,
+                NodeKind::Interior => (p_corr[up] - p_corr[lo]) * inv_h,
+                NodeKind::Pressure => {
+                    if lo == usize::MAX {
+                        p_corr[up] * 2.0 * inv_h
+                    } else {
+                        -p_corr[lo] * 2.0 * inv_h
+                    }
+                }
+            };
+            u[idx] -= self.d[idx] * g;
+        }
+    }
+
+    /// (max |r|, scale) of the momentum residual at `u`.
+    fn residual(&mut self, u: &[f64]) -> (f64, f64) {
+        let mut w = std::mem::take(&mut self.work);
+        self.apply(u, &mut w[0]);
+        let mut num = 0.0f64;
+        for idx in 0..self.len() {
+            if self.kind[idx] != NodeKind::Fixed {
+                num = num.max((self.rhs[idx] - w[0][idx]).abs());
+            }
+        }
+        self.work = w;
+        (num, self.momentum_scale(u))
+    }
+}

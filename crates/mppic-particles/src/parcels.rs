@@ -1,0 +1,504 @@
+//! Parcels: clouds of identical particles, stored as named arrays (Sec. IV.A).
+//!
+//! A parcel κ carries `n_κ` particles of one species, all with the same
+//! radius r_κ, velocity u_κ and position x_κ (paper Sec. IV.A). The number
+//! `n_κ` and the particle mass are constant in time. The store is a
+//! structure of arrays ([`Parcels`]); the `update` benchmark measures it
+//! against an array of structures (see the crate docs for the numbers).
+//!
+//! [`CellSort`] keeps parcels sorted by cell (x fastest, then y, then z, as
+//! [`Grid::cell_index`]) with a stable counting sort into reusable scratch,
+//! so the parcels of one cell, and of one z-layer of cells, are contiguous.
+
+use std::f64::consts::PI;
+use std::ops::Range;
+
+use glam::DVec3;
+use mppic_grid::Grid;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{positive, ParticleError};
+
+/// Volume of one spherical particle of radius `radius` (m → m³):
+/// V = 4/3 π r³, the inverse of Eq. (32).
+#[inline]
+pub fn particle_volume(radius: f64) -> f64 {
+    (4.0 / 3.0) * PI * radius * radius * radius
+}
+
+/// Radius of a sphere of volume `volume` (m³ → m), Eq. (32):
+/// r = (3V / 4π)^(1/3).
+#[inline]
+pub fn radius_from_volume(volume: f64) -> f64 {
+    (3.0 * volume / (4.0 * PI)).cbrt()
+}
+
+/// The distribution of particle radii of a species (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum RadiusDistribution {
+    /// Every particle has the same radius (m).
+    Single {
+        /// Particle radius (m).
+        radius: f64,
+    },
+    /// A Gaussian in radius truncated to `[min, max]` (m); problem D feeds
+    /// 74–180 µm about the mean. Sampled by rejection.
+    TruncatedGaussian {
+        /// Mean of the untruncated Gaussian (m).
+        mean: f64,
+        /// Standard deviation of the untruncated Gaussian (m).
+        std_dev: f64,
+        /// Smallest radius (m).
+        min: f64,
+        /// Largest radius (m).
+        max: f64,
+    },
+}
+
+/// Rejection tries before a truncated Gaussian falls back to a uniform draw
+/// in `[min, max]` (only reached when the window lies far in a tail).
+const MAX_REJECTION_TRIES: usize = 1000;
+
+impl RadiusDistribution {
+    /// Check the parameters: radii positive and finite, `min < max`,
+    /// `std_dev > 0`.
+    pub fn validate(&self) -> Result<(), ParticleError> {
+        match *self {
+            RadiusDistribution::Single { radius } => {
+                positive("radius", radius)?;
+            }
+            RadiusDistribution::TruncatedGaussian {
+                mean,
+                std_dev,
+                min,
+                max,
+            } => {
+                positive("radius.mean", mean)?;
+                positive("radius.std_dev", std_dev)?;
+                positive("radius.min", min)?;
+                positive("radius.max", max)?;
+                if max <= min {
+                    return Err(ParticleError::BadValue {
+                        field: "radius.max",
+                        value: max,
+                        expected: "a value above radius.min",
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Draw one particle radius (m).
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
+        match *self {
+            RadiusDistribution::Single { radius } => radius,
+            RadiusDistribution::TruncatedGaussian {
+                mean,
+                std_dev,
+                min,
+                max,
+            } => {
+                for _ in 0..MAX_REJECTION_TRIES {
+                    let z: f64 = StandardNormal.sample(rng);
+                    let r = mean + std_dev * z;
+                    if (min..=max).contains(&r) {
+                        return r;
+                    }
+                }
+                rng.random_range(min..=max)
+            }
+        }
+    }
+
+    /// The expected particle volume E[4/3 π r³] (m³), exact for a single
+    /// radius and by composite Simpson quadrature (2000 intervals) of the
+    /// truncated density otherwise.
+    pub fn mean_particle_volume(&self) -> f64 {
+        match *self {
+            RadiusDistribution::Single { radius } => particle_volume(radius),
+            RadiusDistribution::TruncatedGaussian {
+                mean,
+                std_dev,
+                min,
+                max,
+            } => {
+                let n = 2000;
+                let h = (max - min) / n as f64;
+                let (mut weight, mut moment) = (0.0, 0.0);
+                for i in 0..=n {
+                    let r = min + i as f64 * h;
+                    let s = if i == 0 || i == n {
+                        1.0
+                    } else if i % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
+                    let z = (r - mean) / std_dev;
+                    let pdf = (-0.5 * z * z).exp();
+                    weight += s * pdf;
+                    moment += s * pdf * particle_volume(r);
+                }
+                if weight > 0.0 {
+                    moment / weight
+                } else {
+                    // The window is so far in a tail that the density
+                    // underflows: the sampler falls back to uniform.
+                    let (lo, hi) = (min, max);
+                    PI / 3.0 * (hi.powi(4) - lo.powi(4)) / (hi - lo)
+                }
+            }
+        }
+    }
+
+    /// The smallest and largest radius the distribution can produce (m).
+    pub fn bounds(&self) -> (f64, f64) {
+        match *self {
+            RadiusDistribution::Single { radius } => (radius, radius),
+            RadiusDistribution::TruncatedGaussian { min, max, .. } => (min, max),
+        }
+    }
+}
+
+/// A particle species: material density and size distribution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Species {
+    /// A name for messages and output.
+    pub name: String,
+    /// Material density of one particle ρp (kg/m³).
+    pub density: f64,
+    /// Distribution of particle radii (m).
+    pub radius: RadiusDistribution,
+}
+
+impl Species {
+    /// Check the density and the radius distribution.
+    pub fn validate(&self) -> Result<(), ParticleError> {
+        positive("species.density", self.density)?;
+        self.radius.validate()
+    }
+}
+
+/// The parcels of a run, as a structure of arrays. All arrays have the same
+/// length; parcel κ is index κ in each.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Parcels {
+    /// Position x_κ (m).
+    pub position: Vec<DVec3>,
+    /// Velocity u_κ (m/s).
+    pub velocity: Vec<DVec3>,
+    /// Particle radius r_κ (m), Eq. (32).
+    pub radius: Vec<f64>,
+    /// Particles per parcel n_κ (dimensionless, need not be an integer).
+    pub count: Vec<f64>,
+    /// Species index into the species table.
+    pub species: Vec<u16>,
+}
+
+impl Parcels {
+    /// No parcels.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// No parcels, with room for `capacity` without reallocating.
+    pub fn with_capacity(capacity: usize) -> Self {
+        Self {
+            position: Vec::with_capacity(capacity),
+            velocity: Vec::with_capacity(capacity),
+            radius: Vec::with_capacity(capacity),
+            count: Vec::with_capacity(capacity),
+            species: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Number of parcels.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// Whether there are no parcels.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Append one parcel.
+    #[inline]
+    pub fn push(
+        &mut self,
+        position: DVec3,
+        velocity: DVec3,
+        radius: f64,
+        count: f64,
+        species: u16,
+    ) {
+        self.position.push(position);
+        self.velocity.push(velocity);
+        self.radius.push(radius);
+        self.count.push(count);
+        self.species.push(species);
+    }
+
+    /// Remove parcel `index`, moving the last parcel into its place (O(1);
+    /// the order changes, so sort again before the scatter).
+    #[inline]
+    pub fn swap_remove(&mut self, index: usize) {
+        self.position.swap_remove(index);
+        self.velocity.swap_remove(index);
+        self.radius.swap_remove(index);
+        self.count.swap_remove(index);
+        self.species.swap_remove(index);
+    }
+
+    /// Remove every parcel, keeping the capacity.
+    pub fn clear(&mut self) {
+        self.position.clear();
+        self.velocity.clear();
+        self.radius.clear();
+        self.count.clear();
+        self.species.clear();
+    }
+
+    /// Volume of one particle of parcel `index` (m³), V = 4/3 π r³.
+    #[inline]
+    pub fn particle_volume(&self, index: usize) -> f64 {
+        particle_volume(self.radius[index])
+    }
+
+    /// Particle volume carried by parcel `index`, n·V (m³).
+    #[inline]
+    pub fn parcel_volume(&self, index: usize) -> f64 {
+        self.count[index] * self.particle_volume(index)
+    }
+
+    /// Mass of one particle of parcel `index` (kg), ρp V.
+    #[inline]
+    pub fn particle_mass(&self, index: usize, species: &[Species]) -> f64 {
+        species[self.species[index] as usize].density * self.particle_volume(index)
+    }
+
+    /// Mass carried by parcel `index`, n ρp V (kg).
+    #[inline]
+    pub fn parcel_mass(&self, index: usize, species: &[Species]) -> f64 {
+        self.count[index] * self.particle_mass(index, species)
+    }
+
+    /// Total particle mass of all parcels (kg), summed in parcel order.
+    pub fn total_mass(&self, species: &[Species]) -> f64 {
+        (0..self.len()).map(|i| self.parcel_mass(i, species)).sum()
+    }
+
+    /// Total particle volume of all parcels (m³).
+    pub fn total_volume(&self) -> f64 {
+        (0..self.len()).map(|i| self.parcel_volume(i)).sum()
+    }
+
+    /// Check every species index against a table of `species_count`.
+    pub fn check_species(&self, species_count: usize) -> Result<(), ParticleError> {
+        match self.species.iter().find(|&&s| s as usize >= species_count) {
+            Some(&s) => Err(ParticleError::UnknownSpecies {
+                index: s as usize,
+                count: species_count,
+            }),
+            None => Ok(()),
+        }
+    }
+
+    fn resize_like(&mut self, len: usize) {
+        self.position.resize(len, DVec3::ZERO);
+        self.velocity.resize(len, DVec3::ZERO);
+        self.radius.resize(len, 0.0);
+        self.count.resize(len, 0.0);
+        self.species.resize(len, 0);
+    }
+}
+
+/// Linear index of the cell holding `p` (x fastest), nearest cell for a point
+/// outside the box (and cell 0 for a non-finite point), so every parcel has a
+/// cell even before the wall pass has run.
+#[inline]
+pub fn cell_index_of(grid: &Grid, p: DVec3) -> usize {
+    let o = grid.origin();
+    let h = grid.spacing();
+    let n = grid.cells();
+    let pa = p.to_array();
+    let mut ijk = [0usize; 3];
+    for a in 0..3 {
+        // Truncation is floor once negatives are clamped to 0 (and avoids a
+        // libm `floor` call on baseline x86-64); `as usize` saturates, and
+        // NaN gives 0.
+        let s = (pa[a] - o[a]) / h[a];
+        ijk[a] = (s.max(0.0) as usize).min(n[a] - 1);
+    }
+    grid.cell_index(ijk[0], ijk[1], ijk[2])
+}
+
+/// A stable counting sort of parcels by cell, with reusable scratch.
+///
+/// After [`CellSort::sort`], the parcels of cell `c` are the index range
+/// `cell_offsets[c]..cell_offsets[c + 1]`, and because z is the slowest cell
+/// index, those of z-layer `k` are one contiguous range too
+/// ([`CellSort::layer_range`]); the scatter colours layers `k mod 3` for a
+/// deterministic parallel accumulation. The sort allocates only when the
+/// parcel count or the grid grows.
+#[derive(Debug, Clone, Default)]
+pub struct CellSort {
+    cell_offsets: Vec<usize>,
+    cell_of_parcel: Vec<u32>,
+    cursor: Vec<usize>,
+    scratch: Parcels,
+}
+
+impl CellSort {
+    /// An empty sorter; buffers grow on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Reorder every array of `parcels` by cell index, keeping the order of
+    /// parcels within a cell (stable), and record the cell offsets.
+    pub fn sort(&mut self, grid: &Grid, parcels: &mut Parcels) {
+        let cells = grid.cell_count();
+        let len = parcels.len();
+        self.cell_offsets.clear();
+        self.cell_offsets.resize(cells + 1, 0);
+        self.cell_of_parcel.clear();
+        for &p in &parcels.position {
+            let c = cell_index_of(grid, p);
+            self.cell_of_parcel.push(c as u32);
+            self.cell_offsets[c + 1] += 1;
+        }
+        for c in 0..cells {
+            self.cell_offsets[c + 1] += self.cell_offsets[c];
+        }
+        self.cursor.clear();
+        self.cursor.extend_from_slice(&self.cell_offsets[..cells]);
+        self.scratch.resize_like(len);
+        let s = &mut self.scratch;
+        for (i, &c) in self.cell_of_parcel.iter().enumerate() {
+            let d = self.cursor[c as usize];
+            self.cursor[c as usize] += 1;
+            s.position[d] = parcels.position[i];
+            s.velocity[d] = parcels.velocity[i];
+            s.radius[d] = parcels.radius[i];
+            s.count[d] = parcels.count[i];
+            s.species[d] = parcels.species[i];
+        }
+        std::mem::swap(&mut parcels.position, &mut s.position);
+        std::mem::swap(&mut parcels.velocity, &mut s.velocity);
+        std::mem::swap(&mut parcels.radius, &mut s.radius);
+        std::mem::swap(&mut parcels.count, &mut s.count);
+        std::mem::swap(&mut parcels.species, &mut s.species);
+    }
+
+    /// Offsets into the sorted parcels, length cells + 1: cell `c` holds
+    /// `cell_offsets[c]..cell_offsets[c + 1]`. Empty before the first sort.
+    #[inline]
+    pub fn cell_offsets(&self) -> &[usize] {
+        &self.cell_offsets
+    }
+
+    /// The sorted parcel range of linear cell `cell`.
+    #[inline]
+    pub fn cell_range(&self, cell: usize) -> Range<usize> {
+        self.cell_offsets[cell]..self.cell_offsets[cell + 1]
+    }
+
+    /// The sorted parcel range of all cells in z-layer `k`.
+    #[inline]
+    pub fn layer_range(&self, grid: &Grid, k: usize) -> Range<usize> {
+        let per_layer = grid.n(mppic_grid::Axis::X) * grid.n(mppic_grid::Axis::Y);
+        self.cell_offsets[k * per_layer]..self.cell_offsets[(k + 1) * per_layer]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn volume_and_radius_are_inverse() {
+        let r = 3e-4;
+        assert!((radius_from_volume(particle_volume(r)) - r).abs() < 1e-18);
+        assert!((particle_volume(1.0) - 4.18879020478639).abs() < 1e-12);
+    }
+
+    #[test]
+    fn truncated_gaussian_stays_in_window_and_is_seeded() {
+        let d = RadiusDistribution::TruncatedGaussian {
+            mean: 127e-6,
+            std_dev: 25e-6,
+            min: 74e-6,
+            max: 180e-6,
+        };
+        d.validate().unwrap();
+        let mut a = ChaCha8Rng::seed_from_u64(7);
+        let mut b = ChaCha8Rng::seed_from_u64(7);
+        let mut mean_v = 0.0;
+        let n = 20_000;
+        for _ in 0..n {
+            let r = d.sample(&mut a);
+            assert!((74e-6..=180e-6).contains(&r));
+            assert_eq!(r, d.sample(&mut b));
+            mean_v += particle_volume(r) / n as f64;
+        }
+        let exact = d.mean_particle_volume();
+        assert!((mean_v / exact - 1.0).abs() < 0.02, "{mean_v} vs {exact}");
+    }
+
+    #[test]
+    fn sort_groups_cells_and_layers() {
+        let grid = Grid::new([3, 2, 4], [1.0; 3], [0.0; 3]).unwrap();
+        let mut parcels = Parcels::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for i in 0..200 {
+            let p = DVec3::new(
+                rng.random_range(0.0..3.0),
+                rng.random_range(0.0..2.0),
+                rng.random_range(0.0..4.0),
+            );
+            parcels.push(p, DVec3::splat(i as f64), i as f64, 1.0, 0);
+        }
+        // A parcel outside the box goes to the nearest cell.
+        parcels.push(
+            DVec3::new(-1.0, 5.0, 9.0),
+            DVec3::splat(999.0),
+            999.0,
+            1.0,
+            0,
+        );
+        let mut sort = CellSort::new();
+        sort.sort(&grid, &mut parcels);
+        assert_eq!(sort.cell_offsets().len(), grid.cell_count() + 1);
+        assert_eq!(*sort.cell_offsets().last().unwrap(), 201);
+        for c in 0..grid.cell_count() {
+            let r = sort.cell_range(c);
+            for i in r.clone() {
+                assert_eq!(cell_index_of(&grid, parcels.position[i]), c);
+                // Arrays moved together.
+                assert_eq!(parcels.velocity[i].x, parcels.radius[i]);
+            }
+            // Stable: original order (radius = original index) kept.
+            assert!(parcels.radius[r.clone()].windows(2).all(|w| w[0] < w[1]));
+        }
+        for k in 0..4 {
+            for i in sort.layer_range(&grid, k) {
+                let c = cell_index_of(&grid, parcels.position[i]);
+                assert_eq!(grid.cell_ijk(c)[2], k);
+            }
+        }
+        // Sorting again changes nothing.
+        let before = parcels.clone();
+        sort.sort(&grid, &mut parcels);
+        assert_eq!(before, parcels);
+    }
+}

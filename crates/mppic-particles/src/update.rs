@@ -1,0 +1,580 @@
+//! The split parcel velocity update, Eqs. (37)–(43) (Sec. IV.C).
+//!
+//! Per parcel, from values the coupling loop has gathered at the parcel
+//! ([`Gathered`]), the new velocity is the sum (Eq. 37)
+//!
+//! u^{n+1} = ũ + u_τ,
+//!
+//! 1. ũ, Eq. (38) ([`drag_velocity`]): every force but the particle stress,
+//!    with the drag implicit — a convex blend of the old velocity pushed by
+//!    pressure and gravity and the fluid velocity, weights 1/(1 + DΔt) and
+//!    DΔt/(1 + DΔt), so it relaxes to the fluid velocity without overshoot
+//!    for any D Δt ≥ 0 (unconditionally stable).
+//! 2. δu_τ, Eq. (39) ([`stress_velocity_estimate`]): the velocity the
+//!    stress gradient alone would give, −Δt ∇τ / (ρp θp (1 + Δt D)).
+//! 3. u_τ, Eqs. (40)–(41) ([`limit_stress_velocity`]), per axis κ:
+//!    where ∇τ_κ ≤ 0 (the stress pushes toward +κ)
+//!    u_τκ = max(min(δu_τκ, (1 + γ)(Ū − ũ)_κ), 0); where ∇τ_κ > 0
+//!    u_τκ = min(max(δu_τκ, (1 + γ)(Ū − ũ)_κ), 0). The stress can only
+//!    push a parcel back toward the base flow Ū (and past it by the
+//!    restitution factor γ), never accelerate it beyond.
+//! 4. The mean-free-path cap, Eqs. (42)–(43) ([`cap_mean_free_path`]),
+//!    for parcels in a packed region.
+//!
+//! ## Fig. 1's three particles (stress force −∇τ pointing up out of a bed)
+//!
+//! - **A**, at the bottom of a bed at rest (Ū = 0): gravity gives ũ < 0,
+//!   the huge stress gives δu_τ ≫ 0, so u_τ = (1 + γ)(0 − ũ) and
+//!   u = γ|ũ|: zero, or a small rebound with γ > 0. The parcel stays put.
+//! - **B**, approaching a packed cell fast: far from it δu_τ is smaller than
+//!   (1 + γ)(Ū − ũ), so u_τ = δu_τ and the parcel slows but keeps coming;
+//!   at the bed δu_τ exceeds it and u = Ū + γ(Ū − ũ): stopped, and bounced
+//!   back by γ.
+//! - **C**, leaving the bed faster than the base flow ((Ū − ũ) has the
+//!   sign opposite to the stress force): the min/max pick a value of the
+//!   wrong sign, which the outer max/min turn into u_τ = 0: u = ũ, unhindered.
+//! - **A + C**, moving with the stress force but inside the packed bed
+//!   (θp ≥ θcp): the motion relative to Ū along the force is capped to a
+//!   collision mean free path per step.
+//!
+//! The base flow Ū is the caller's gathered mass-averaged parcel velocity,
+//! read through [`MeanVelocity`]; which reading holds close pack is the
+//! lead's measurement (see `FORMULATION.md`).
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{in_range, ParticleError};
+
+/// The smallest θp used in Eq. (39)'s denominator, so that a stress gradient
+/// reaching a parcel in a nearly empty cell gives a large but finite δu_τ
+/// (which the limiter then bounds).
+pub const MIN_VOLUME_FRACTION: f64 = 1e-10;
+
+/// Gidaspow's mean-free-path factor 1/(3√2) of Eq. (43).
+pub const GIDASPOW_MEAN_FREE_PATH_FACTOR: f64 = 0.235_702_260_395_515_8;
+
+/// Values gathered at the parcel by the coupling loop (the lead's
+/// `mppic-interp`); new-time fluid values, old-time stress.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Gathered {
+    /// Interpolated fluid velocity u_f,p^{n+1} (m/s).
+    pub fluid_velocity: DVec3,
+    /// Interpolated pressure gradient ∇p_p^{n+1} (Pa/m).
+    pub pressure_gradient: DVec3,
+    /// Interpolated particle stress gradient ∇τ_p (Pa/m).
+    pub stress_gradient: DVec3,
+    /// Particle volume fraction at the parcel θp (dimensionless).
+    pub volume_fraction: f64,
+    /// The local mass-averaged parcel velocity, the raw Ūp (m/s).
+    pub mean_velocity: DVec3,
+}
+
+/// How Eqs. (40)–(41) read the base-flow velocity Ūp.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MeanVelocity {
+    /// Ūp = 0: the frame of the walls (a bed at rest).
+    Zero,
+    /// Ūp = the gathered local mass-averaged parcel velocity (literal
+    /// Snider; overpacks problem C in the calibration of FORMULATION.md).
+    LocalMean,
+    /// The local mean, except that its component along gravity is taken as
+    /// 0 (the wall frame) when the parcel moves with gravity (ũ·g > 0) into
+    /// a stress pushing against gravity (−∇τ·g < 0): MFiX's PIC rule for
+    /// sedimenting solids, which leaves upward (fluidizing) motion to the
+    /// local mean.
+    GravityAware,
+}
+
+/// The mean-free-path cap of Eqs. (42)–(43): ℓ = f r̄p / θp.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeanFreePath {
+    /// The factor f (dimensionless); Gidaspow's Eq. (43) gives 1/(3√2).
+    #[serde(default = "default_factor")]
+    pub factor: f64,
+}
+
+fn default_factor() -> f64 {
+    GIDASPOW_MEAN_FREE_PATH_FACTOR
+}
+
+impl Default for MeanFreePath {
+    /// f = 1/(3√2) (Gidaspow, Eq. 43).
+    fn default() -> Self {
+        Self {
+            factor: GIDASPOW_MEAN_FREE_PATH_FACTOR,
+        }
+    }
+}
+
+/// Settings of the stress part of the update, Eqs. (39)–(43).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StressLimiter {
+    /// The restitution factor γ of Eqs. (40)–(41) (dimensionless, in [0, 1];
+    /// the paper never sets it; default 0).
+    #[serde(default)]
+    pub restitution: f64,
+    /// How Ūp is read.
+    pub mean_velocity: MeanVelocity,
+    /// The mean-free-path cap for packed parcels; `None` turns it off.
+    #[serde(default)]
+    pub mean_free_path: Option<MeanFreePath>,
+}
+
+impl StressLimiter {
+    /// Check 0 ≤ γ ≤ 1 and f > 0.
+    pub fn validate(&self) -> Result<(), ParticleError> {
+        in_range(
+            "limiter.restitution",
+            self.restitution,
+            0.0,
+            1.0,
+            "0 ≤ γ ≤ 1",
+        )?;
+        if let Some(m) = self.mean_free_path {
+            in_range(
+                "limiter.mean_free_path.factor",
+                m.factor,
+                1e-12,
+                1e12,
+                "f > 0",
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Per-step constants of the update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepConstants {
+    /// Time step Δt (s).
+    pub dt: f64,
+    /// Gravitational acceleration g (m/s²).
+    pub gravity: DVec3,
+}
+
+/// The stress stage of the update: the limiter and the close-pack volume
+/// fraction θcp of the stress model (for the mean-free-path cap).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StressStage {
+    /// Limiter settings.
+    pub limiter: StressLimiter,
+    /// Close pack θcp of the stress model (dimensionless).
+    pub close_pack: f64,
+}
+
+/// The implicit-drag weights (1/(1 + DΔt), DΔt/(1 + DΔt)), finite for any
+/// finite D ≥ 0 and Δt ≥ 0 (D Δt is capped at 1e300 before the division).
+#[inline]
+fn implicit_weights(drag: f64, dt: f64) -> (f64, f64) {
+    let ddt = (drag * dt).clamp(0.0, 1e300);
+    let old = 1.0 / (1.0 + ddt);
+    (old, ddt * old)
+}
+
+/// ũp, Eq. (38) (m/s): every force but the particle stress, drag implicit,
+///
+/// ũ = (uⁿ + Δt D u_f − (Δt/ρp) ∇p + Δt g) / (1 + Δt D),
+///
+/// evaluated as (uⁿ + Δt(g − ∇p/ρp))/(1 + DΔt) + u_f DΔt/(1 + DΔt) so that
+/// DΔt → ∞ gives u_f exactly. Eq. (28) is this with the stress term added.
+#[inline]
+pub fn drag_velocity(
+    velocity: DVec3,
+    density: f64,
+    drag: f64,
+    fluid_velocity: DVec3,
+    pressure_gradient: DVec3,
+    step: &StepConstants,
+) -> DVec3 {
+    let (w_old, w_fluid) = implicit_weights(drag, step.dt);
+    (velocity + step.dt * (step.gravity - pressure_gradient * (1.0 / density))) * w_old
+        + fluid_velocity * w_fluid
+}
+
+/// δup_τ, Eq. (39) (m/s): −Δt ∇τ / (ρp θp (1 + Δt D)), with θp floored at
+/// [`MIN_VOLUME_FRACTION`] and the result clamped to finite values.
+#[inline]
+pub fn stress_velocity_estimate(
+    stress_gradient: DVec3,
+    density: f64,
+    volume_fraction: f64,
+    drag: f64,
+    dt: f64,
+) -> DVec3 {
+    let (w_old, _) = implicit_weights(drag, dt);
+    let scale = dt * w_old / (density * volume_fraction.max(MIN_VOLUME_FRACTION));
+    (-stress_gradient * scale).clamp(DVec3::splat(-f64::MAX), DVec3::splat(f64::MAX))
+}
+
+/// The Ūp that Eqs. (40)–(41) use (m/s), from the gathered local mean
+/// `local_mean`, the drag velocity ũ and the stress gradient.
+#[inline]
+pub fn reference_velocity(
+    mode: MeanVelocity,
+    local_mean: DVec3,
+    drag_velocity: DVec3,
+    stress_gradient: DVec3,
+    gravity: DVec3,
+) -> DVec3 {
+    match mode {
+        MeanVelocity::Zero => DVec3::ZERO,
+        MeanVelocity::LocalMean => local_mean,
+        MeanVelocity::GravityAware => {
+            let g2 = gravity.length_squared();
+            if g2 > 0.0 && drag_velocity.dot(gravity) > 0.0 && stress_gradient.dot(gravity) > 0.0 {
+                // −∇τ·g < 0: the stress pushes against gravity. Drop Ū's
+                // gravity-aligned component (wall frame along g).
+                local_mean - gravity * (local_mean.dot(gravity) / g2)
+            } else {
+                local_mean
+            }
+        }
+    }
+}
+
+/// One axis of the limiter, Eqs. (40)–(41).
+#[inline]
+fn limit_component(estimate: f64, gap: f64, gradient: f64) -> f64 {
+    if gradient <= 0.0 {
+        estimate.min(gap).max(0.0)
+    } else {
+        estimate.max(gap).min(0.0)
+    }
+}
+
+/// u_τ, Eqs. (40)–(41) (m/s), per axis κ with gap (1 + γ)(Ū − ũ)_κ:
+/// ∇τ_κ ≤ 0: max(min(δu_τκ, gap), 0); ∇τ_κ > 0: min(max(δu_τκ, gap), 0).
+#[inline]
+pub fn limit_stress_velocity(
+    estimate: DVec3,
+    drag_velocity: DVec3,
+    stress_gradient: DVec3,
+    reference: DVec3,
+    restitution: f64,
+) -> DVec3 {
+    let gap = (1.0 + restitution) * (reference - drag_velocity);
+    DVec3::new(
+        limit_component(estimate.x, gap.x, stress_gradient.x),
+        limit_component(estimate.y, gap.y, stress_gradient.y),
+        limit_component(estimate.z, gap.z, stress_gradient.z),
+    )
+}
+
+/// The collision mean free path ℓ = f r̄p / θp (m), Eqs. (42)–(43), with
+/// θp floored at [`MIN_VOLUME_FRACTION`].
+#[inline]
+pub fn mean_free_path(factor: f64, radius: f64, volume_fraction: f64) -> f64 {
+    factor * radius / volume_fraction.max(MIN_VOLUME_FRACTION)
+}
+
+/// The collision mean-free-path cap, Eqs. (42)–(43) (m/s).
+///
+/// For a parcel in a packed region (θp ≥ θcp), along each axis where the
+/// stress force −∇τ_κ is non-zero, the parcel's motion relative to the base
+/// flow in the direction of that force is limited to one mean free path
+/// `path` = ℓ per step ([`mean_free_path`]): (u − Ū)_κ·s_κ ≤ ℓ/Δt with
+/// s_κ = −sign ∇τ_κ. [`update_velocity`] takes r̄p as the parcel's own
+/// particle radius and measures the displacement relative to the same Ū
+/// the limiter used, so a bed moving as a whole is not held back. Motion
+/// against the force, and parcels below close pack, are untouched.
+#[inline]
+pub fn cap_mean_free_path(
+    velocity: DVec3,
+    reference: DVec3,
+    stress_gradient: DVec3,
+    volume_fraction: f64,
+    close_pack: f64,
+    path: f64,
+    dt: f64,
+) -> DVec3 {
+    let packed = volume_fraction >= close_pack && dt > 0.0;
+    if !packed {
+        return velocity;
+    }
+    let max_speed = path / dt;
+    let cap = |u: f64, ub: f64, grad: f64| {
+        if grad < 0.0 {
+            u.min(ub + max_speed)
+        } else if grad > 0.0 {
+            u.max(ub - max_speed)
+        } else {
+            u
+        }
+    };
+    DVec3::new(
+        cap(velocity.x, reference.x, stress_gradient.x),
+        cap(velocity.y, reference.y, stress_gradient.y),
+        cap(velocity.z, reference.z, stress_gradient.z),
+    )
+}
+
+/// The parcel properties the update reads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParcelProperties {
+    /// Particle material density ρp (kg/m³).
+    pub density: f64,
+    /// Particle radius r (m).
+    pub radius: f64,
+}
+
+/// The new parcel velocity u^{n+1} (m/s), Eq. (37) = Eq. (38) + limited
+/// Eq. (39) [+ Eqs. (42)–(43)]. With `stress = None` (no stress model) this
+/// is Eq. (38) alone. `drag` is D (1/s) from the case's drag law, evaluated
+/// with the old-time slip.
+#[inline]
+pub fn update_velocity(
+    velocity: DVec3,
+    parcel: ParcelProperties,
+    drag: f64,
+    gathered: &Gathered,
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> DVec3 {
+    let u_tilde = drag_velocity(
+        velocity,
+        parcel.density,
+        drag,
+        gathered.fluid_velocity,
+        gathered.pressure_gradient,
+        step,
+    );
+    let Some(stage) = stress else {
+        return u_tilde;
+    };
+    let grad = gathered.stress_gradient;
+    let estimate = stress_velocity_estimate(
+        grad,
+        parcel.density,
+        gathered.volume_fraction,
+        drag,
+        step.dt,
+    );
+    let reference = reference_velocity(
+        stage.limiter.mean_velocity,
+        gathered.mean_velocity,
+        u_tilde,
+        grad,
+        step.gravity,
+    );
+    let u = u_tilde
+        + limit_stress_velocity(
+            estimate,
+            u_tilde,
+            grad,
+            reference,
+            stage.limiter.restitution,
+        );
+    match stage.limiter.mean_free_path {
+        Some(mfp) => cap_mean_free_path(
+            u,
+            reference,
+            grad,
+            gathered.volume_fraction,
+            stage.close_pack,
+            mean_free_path(mfp.factor, parcel.radius, gathered.volume_fraction),
+            step.dt,
+        ),
+        None => u,
+    }
+}
+
+/// The new position, Eq. (27): x^{n+1} = xⁿ + Δt u^{n+1} (m), without the
+/// walls; `walls::ParticleBoundaries::advance` is this with the boundaries.
+#[inline]
+pub fn advance_position(position: DVec3, velocity: DVec3, dt: f64) -> DVec3 {
+    position + dt * velocity
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STEP: StepConstants = StepConstants {
+        dt: 0.002,
+        gravity: DVec3::new(0.0, 0.0, -9.8),
+    };
+    const SAND: ParcelProperties = ParcelProperties {
+        density: 2500.0,
+        radius: 3e-4,
+    };
+
+    fn stage(mode: MeanVelocity, restitution: f64) -> StressStage {
+        StressStage {
+            limiter: StressLimiter {
+                restitution,
+                mean_velocity: mode,
+                mean_free_path: None,
+            },
+            close_pack: 0.6,
+        }
+    }
+
+    /// A packed bed below: τ falls upward, so ∇τ_z < 0 and the force is +z.
+    fn bed(theta: f64, grad_z: f64) -> Gathered {
+        Gathered {
+            stress_gradient: DVec3::new(0.0, 0.0, grad_z),
+            volume_fraction: theta,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn implicit_drag_relaxes_without_overshoot() {
+        let step = StepConstants {
+            dt: 1.0,
+            gravity: DVec3::ZERO,
+        };
+        let uf = DVec3::new(1.0, -2.0, 0.5);
+        for ddt in [0.0, 1e-3, 0.5, 1.0, 10.0, 1e3, 1e6] {
+            let mut u = DVec3::new(-3.0, 4.0, 0.0);
+            let mut last = (u - uf).length();
+            for _ in 0..50 {
+                u = drag_velocity(u, 1000.0, ddt, uf, DVec3::ZERO, &step);
+                let err = (u - uf).length();
+                assert!(err <= last * (1.0 + 1e-12), "DΔt {ddt}");
+                // Never past the fluid velocity along any axis.
+                assert!(u.x <= uf.x + 1e-15 && u.y >= uf.y - 1e-15);
+                last = err;
+            }
+            if ddt >= 1e3 {
+                assert!((u - uf).length() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn particle_a_at_rest_in_the_bed() {
+        let g = bed(0.6, -1e6);
+        for gamma in [0.0, 0.5] {
+            let u = update_velocity(
+                DVec3::ZERO,
+                SAND,
+                10.0,
+                &g,
+                &STEP,
+                Some(&stage(MeanVelocity::Zero, gamma)),
+            );
+            let u_tilde = drag_velocity(DVec3::ZERO, 2500.0, 10.0, DVec3::ZERO, DVec3::ZERO, &STEP);
+            assert!(u_tilde.z < 0.0);
+            if gamma == 0.0 {
+                assert_eq!(u.z, 0.0, "stays at rest");
+            } else {
+                assert!(
+                    (u.z - gamma * -u_tilde.z).abs() < 1e-15,
+                    "small rebound γ|ũ|"
+                );
+            }
+            assert_eq!((u.x, u.y), (0.0, 0.0));
+        }
+    }
+
+    #[test]
+    fn particle_b_slows_then_stops_and_bounces() {
+        let u0 = DVec3::new(0.0, 0.0, -1.0);
+        let s = stage(MeanVelocity::Zero, 0.3);
+        let u_tilde = drag_velocity(u0, 2500.0, 10.0, DVec3::ZERO, DVec3::ZERO, &STEP);
+        // Far from the bed: a small stress slows it but it keeps coming.
+        let far = update_velocity(u0, SAND, 10.0, &bed(0.3, -500.0), &STEP, Some(&s));
+        let est = stress_velocity_estimate(DVec3::new(0.0, 0.0, -500.0), 2500.0, 0.3, 10.0, 0.002);
+        assert!(est.z > 0.0 && est.z < -u_tilde.z);
+        assert!((far.z - (u_tilde.z + est.z)).abs() < 1e-15);
+        assert!(far.z < 0.0 && far.z > u_tilde.z);
+        // At the bed: stopped and bounced back by γ: u = Ū + γ(Ū − ũ).
+        let near = update_velocity(u0, SAND, 10.0, &bed(0.6, -1e8), &STEP, Some(&s));
+        assert!((near.z - 0.3 * -u_tilde.z).abs() < 1e-14);
+        assert!(near.z > 0.0);
+    }
+
+    #[test]
+    fn particle_c_leaves_unhindered() {
+        let u0 = DVec3::new(0.0, 0.0, 0.5);
+        let s = stage(MeanVelocity::Zero, 0.5);
+        let u_tilde = drag_velocity(u0, 2500.0, 10.0, DVec3::ZERO, DVec3::ZERO, &STEP);
+        assert!(u_tilde.z > 0.0);
+        let u = update_velocity(u0, SAND, 10.0, &bed(0.2, -1e7), &STEP, Some(&s));
+        assert_eq!(u, u_tilde);
+    }
+
+    #[test]
+    fn packed_parcel_moving_with_the_force_is_capped() {
+        let u0 = DVec3::new(0.0, 0.0, 0.5);
+        let mut s = stage(MeanVelocity::Zero, 0.0);
+        s.limiter.mean_free_path = Some(MeanFreePath::default());
+        let u = update_velocity(u0, SAND, 10.0, &bed(0.62, -1e7), &STEP, Some(&s));
+        let ell = GIDASPOW_MEAN_FREE_PATH_FACTOR * 3e-4 / 0.62;
+        assert!(
+            (u.z * STEP.dt - ell).abs() < 1e-15,
+            "{} vs {ell}",
+            u.z * STEP.dt
+        );
+        // Below close pack the same parcel is particle C: not capped.
+        let c = update_velocity(u0, SAND, 10.0, &bed(0.55, -1e7), &STEP, Some(&s));
+        assert!(c.z * STEP.dt > ell);
+        // Against the force: not capped.
+        let down = update_velocity(-u0, SAND, 10.0, &bed(0.62, 0.0), &STEP, Some(&s));
+        assert!(down.z < -0.4);
+    }
+
+    #[test]
+    fn no_stress_model_is_eq_38() {
+        let g = bed(0.6, -1e6);
+        let u = update_velocity(DVec3::X, SAND, 3.0, &g, &STEP, None);
+        assert_eq!(
+            u,
+            drag_velocity(DVec3::X, 2500.0, 3.0, DVec3::ZERO, DVec3::ZERO, &STEP)
+        );
+    }
+
+    #[test]
+    fn gravity_aware_drops_the_gravity_component_only_when_settling_into_a_bed() {
+        let g = DVec3::new(0.0, 0.0, -9.8);
+        let mean = DVec3::new(0.1, 0.0, -0.4);
+        let into_bed = DVec3::new(0.0, 0.0, -9.0); // ∇τ·g > 0: force up
+        let settling = DVec3::new(0.0, 0.0, -0.5);
+        let r = reference_velocity(MeanVelocity::GravityAware, mean, settling, into_bed, g);
+        assert_eq!(r, DVec3::new(0.1, 0.0, 0.0));
+        // Rising (fluidized) parcels keep the local mean.
+        let rising = DVec3::new(0.0, 0.0, 0.5);
+        assert_eq!(
+            reference_velocity(MeanVelocity::GravityAware, mean, rising, into_bed, g),
+            mean
+        );
+        assert_eq!(
+            reference_velocity(MeanVelocity::LocalMean, mean, settling, into_bed, g),
+            mean
+        );
+        assert_eq!(
+            reference_velocity(MeanVelocity::Zero, mean, settling, into_bed, g),
+            DVec3::ZERO
+        );
+        // With the local mean, a stream settling at the mean is not held at
+        // all (the overpacking mechanism); gravity-aware stops it.
+        let stream = Gathered {
+            mean_velocity: DVec3::new(0.0, 0.0, -1.0),
+            ..bed(0.6, -1e8)
+        };
+        let u0 = DVec3::new(0.0, 0.0, -1.0);
+        let local = update_velocity(
+            u0,
+            SAND,
+            10.0,
+            &stream,
+            &STEP,
+            Some(&stage(MeanVelocity::LocalMean, 0.0)),
+        );
+        let aware = update_velocity(
+            u0,
+            SAND,
+            10.0,
+            &stream,
+            &STEP,
+            Some(&stage(MeanVelocity::GravityAware, 0.0)),
+        );
+        let u_tilde = drag_velocity(u0, 2500.0, 10.0, DVec3::ZERO, DVec3::ZERO, &STEP);
+        assert_eq!(local, u_tilde);
+        assert_eq!(aware.z, 0.0);
+    }
+}

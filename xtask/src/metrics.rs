@@ -70,3 +70,235 @@ mod tests {
         assert_eq!(plane_average(&v, dims, 2), vec![0.0, 1.0, 2.0, 3.0]);
     }
 }
+
+/// Problem A's analytic drift-flux solution (BENCHMARKS.md, problem A).
+#[derive(Debug, Clone, Copy)]
+pub struct DriftFlux {
+    /// Stokes settling speed V = (1 − ρf/ρp) g / D_Stokes (m/s).
+    pub speed: f64,
+    /// Hindrance exponent n.
+    pub exponent: f64,
+    /// Initial slab volume fraction.
+    pub theta0: f64,
+    /// Initial lower and upper edges of the slab (m).
+    pub slab: (f64, f64),
+}
+
+impl DriftFlux {
+    /// Problem A's values: V = 0.0999 m/s, n = 3.65, θ = 0.2 in [0.5, 1].
+    pub fn problem_a() -> Self {
+        Self {
+            speed: (1.0 - 1.0 / 1000.0) * 9.0 / 90.0,
+            exponent: 3.65,
+            theta0: 0.2,
+            slab: (0.5, 1.0),
+        }
+    }
+
+    /// Downward particle flux f(θ) = V θ (1 − θ)^(n+1).
+    pub fn flux(&self, theta: f64) -> f64 {
+        self.speed * theta * (1.0 - theta).powf(self.exponent + 1.0)
+    }
+
+    /// Characteristic speed c(θ) = V (1 − θ)^n [1 − (2 + n) θ] (downward +).
+    pub fn characteristic(&self, theta: f64) -> f64 {
+        self.speed * (1.0 - theta).powf(self.exponent) * (1.0 - (2.0 + self.exponent) * theta)
+    }
+
+    /// Position of the top shock at time t (m).
+    pub fn shock(&self, t: f64) -> f64 {
+        self.slab.1 - self.flux(self.theta0) / self.theta0 * t
+    }
+
+    /// θ(x, t), valid until the fan foot reaches the bottom.
+    pub fn theta(&self, x: f64, t: f64) -> f64 {
+        let x0 = self.slab.0;
+        if t <= 0.0 {
+            return if x >= x0 && x <= self.slab.1 {
+                self.theta0
+            } else {
+                0.0
+            };
+        }
+        if x > self.shock(t) {
+            return 0.0;
+        }
+        let foot = x0 - self.characteristic(0.0) * t;
+        let fan_top = x0 - self.characteristic(self.theta0) * t;
+        if x < foot {
+            0.0
+        } else if x >= fan_top {
+            self.theta0
+        } else {
+            // c is decreasing on [0, θ0]: bisect c(θ) = (x0 − x)/t.
+            let target = (x0 - x) / t;
+            let (mut lo, mut hi) = (0.0, self.theta0);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if self.characteristic(mid) > target {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        }
+    }
+}
+
+/// Relative L1 error E = ∫|θ − θref| dx / ∫θref dx over [a, b], by the
+/// midpoint rule on `samples` points (θ and θref given as functions).
+pub fn relative_l1(
+    theta: impl Fn(f64) -> f64,
+    reference: impl Fn(f64) -> f64,
+    a: f64,
+    b: f64,
+    samples: usize,
+) -> f64 {
+    let dx = (b - a) / samples as f64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..samples {
+        let x = a + (i as f64 + 0.5) * dx;
+        let r = reference(x);
+        num += (theta(x) - r).abs() * dx;
+        den += r * dx;
+    }
+    num / den
+}
+
+/// A profile sampled at cell centres as a function of position: linear
+/// between centres, constant in the half cells at the ends.
+pub fn piecewise_linear<'a>(values: &'a [f64], positions: &'a [f64]) -> impl Fn(f64) -> f64 + 'a {
+    move |x| {
+        let n = values.len();
+        if x <= positions[0] {
+            return values[0];
+        }
+        if x >= positions[n - 1] {
+            return values[n - 1];
+        }
+        let h = positions[1] - positions[0];
+        let i = (((x - positions[0]) / h) as usize).min(n - 2);
+        let t = (x - positions[i]) / h;
+        values[i] * (1.0 - t) + values[i + 1] * t
+    }
+}
+
+/// Problem B's mixing-zone half width h (m) from c(z) = θp(z)/θ0: from the
+/// lowest z with c ≥ 0.05 to the highest z with c ≤ 0.95.
+pub fn mixing_half_width(profile: &[f64], positions: &[f64], theta0: f64) -> Option<f64> {
+    let c: Vec<f64> = profile.iter().map(|p| p / theta0).collect();
+    let lo = c.iter().position(|&v| v >= 0.05)?;
+    let hi = c.iter().rposition(|&v| v <= 0.95)?;
+    if hi < lo {
+        return Some(0.0);
+    }
+    Some(0.5 * (positions[hi] - positions[lo]))
+}
+
+/// Least-squares line y = a + b t: (a, b, R²).
+pub fn fit_line(t: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
+    let n = t.len();
+    if n < 3 {
+        return None;
+    }
+    let nf = n as f64;
+    let (mt, my) = (t.iter().sum::<f64>() / nf, y.iter().sum::<f64>() / nf);
+    let stt: f64 = t.iter().map(|v| (v - mt).powi(2)).sum();
+    let sty: f64 = t.iter().zip(y).map(|(a, b)| (a - mt) * (b - my)).sum();
+    let syy: f64 = y.iter().map(|v| (v - my).powi(2)).sum();
+    if stt <= 0.0 {
+        return None;
+    }
+    let b = sty / stt;
+    let r2 = if syy > 0.0 {
+        sty * sty / (stt * syy)
+    } else {
+        1.0
+    };
+    Some((my - b * mt, b, r2))
+}
+
+/// α of h = α A g t²: the slope of √h against t over the window where
+/// 3 cells ≤ h ≤ 60 % of the box half height, squared, over A g; with R².
+pub fn fit_alpha(
+    times: &[f64],
+    h: &[f64],
+    atwood: f64,
+    gravity: f64,
+    cell: f64,
+    half_height: f64,
+) -> Option<(f64, f64, usize)> {
+    let (mut t, mut y) = (Vec::new(), Vec::new());
+    for (&ti, &hi) in times.iter().zip(h) {
+        if hi >= 3.0 * cell && hi <= 0.6 * half_height {
+            t.push(ti);
+            y.push(hi.sqrt());
+        }
+    }
+    let (_, slope, r2) = fit_line(&t, &y)?;
+    Some((slope * slope / (atwood * gravity), r2, t.len()))
+}
+
+#[cfg(test)]
+mod reference_tests {
+    use super::*;
+
+    #[test]
+    fn drift_flux_matches_the_table() {
+        let a = DriftFlux::problem_a();
+        let table = [
+            (1.0, 0.4001, 0.5058, 0.9646),
+            (2.0, 0.3002, 0.5115, 0.9292),
+            (3.0, 0.2003, 0.5173, 0.8938),
+            (4.0, 0.1004, 0.5230, 0.8584),
+        ];
+        for (t, foot, fan, shock) in table {
+            assert!((0.5 - a.characteristic(0.0) * t - foot).abs() < 1e-4);
+            assert!((0.5 - a.characteristic(0.2) * t - fan).abs() < 1e-4);
+            assert!((a.shock(t) - shock).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn analytic_profile_scores_zero() {
+        let a = DriftFlux::problem_a();
+        for t in [1.0, 2.0, 3.0, 4.0] {
+            let e = relative_l1(|x| a.theta(x, t), |x| a.theta(x, t), 0.0, 1.0, 10_000);
+            assert_eq!(e, 0.0);
+        }
+    }
+
+    #[test]
+    fn slab_shifted_by_one_cell_scores_two_cells_over_its_width() {
+        // θ = 0.2 on [0.3, 0.7]; shifted by h = 0.02 the symmetric
+        // difference is 2h wide: E = 2h·0.2 / (0.4·0.2) = 0.1.
+        let slab = |x: f64| if (0.3..0.7).contains(&x) { 0.2 } else { 0.0 };
+        let e = relative_l1(|x| slab(x - 0.02), slab, 0.0, 1.0, 100_000);
+        assert!((e - 0.1).abs() < 1e-3, "{e}");
+    }
+
+    #[test]
+    fn synthetic_mixing_layer_returns_its_alpha() {
+        let (alpha, atwood, g) = (0.06, 0.4737, 9.8);
+        let times: Vec<f64> = (0..60).map(|i| 0.02 * i as f64).collect();
+        let h: Vec<f64> = times.iter().map(|t| alpha * atwood * g * t * t).collect();
+        let (fitted, r2, n) = fit_alpha(&times, &h, atwood, g, 0.0025, 0.1).unwrap();
+        assert!(
+            n > 5 && (fitted - alpha).abs() < 1e-12 && r2 > 0.999999,
+            "{fitted} {r2}"
+        );
+    }
+
+    #[test]
+    fn mixing_width_of_a_linear_ramp() {
+        // c rises linearly from 0 at z = 0.05 to 1 at z = 0.15.
+        let z = centres(200, 0.001, 0.0);
+        let p: Vec<f64> = z
+            .iter()
+            .map(|&z| (0.2 * (z - 0.05) / 0.1).clamp(0.0, 0.2))
+            .collect();
+        let h = mixing_half_width(&p, &z, 0.2).unwrap();
+        assert!((h - 0.045).abs() < 0.0011, "{h}");
+    }
+}

@@ -125,6 +125,39 @@ pub struct StepDiagnostics {
     pub left: usize,
     /// Wall time of the step (s).
     pub wall_seconds: f64,
+    /// Wall time of each stage (s).
+    pub stages: StageTimes,
+}
+
+/// Wall time of each stage of one step (s).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageTimes {
+    /// Drag coefficients (step 1).
+    pub drag: f64,
+    /// Face-node sums and mean velocity (step 2).
+    pub map_coupling: f64,
+    /// Fluid momentum and pressure (step 3).
+    pub fluid: f64,
+    /// Particle stress and the predictor (step 4).
+    pub stress: f64,
+    /// Velocity update, move, walls (step 5).
+    pub update: f64,
+    /// Exits, inlets, sort, θp map, diagnostics (step 6).
+    pub sort_and_map: f64,
+}
+
+impl StageTimes {
+    /// The stages as (name, seconds), in step order.
+    pub fn named(&self) -> [(&'static str, f64); 6] {
+        [
+            ("drag", self.drag),
+            ("map to faces", self.map_coupling),
+            ("fluid solve", self.fluid),
+            ("stress", self.stress),
+            ("update + move", self.update),
+            ("sort + map θp", self.sort_and_map),
+        ]
+    }
 }
 
 /// The stress stage's state: only built when the case has a model.
@@ -705,9 +738,18 @@ impl Simulation {
     /// Advance one time step.
     pub fn step(&mut self) -> Result<StepDiagnostics, SimulationError> {
         let started = Instant::now();
+        let mut stages = StageTimes::default();
+        let mut clock = Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = Instant::now();
+            *slot = (now - clock).as_secs_f64();
+            clock = now;
+        };
         self.compute_drag();
+        lap(&mut stages.drag);
         self.map_coupling();
         self.map_mean_velocity();
+        lap(&mut stages.map_coupling);
         let report = self
             .fluid
             .step(
@@ -720,8 +762,11 @@ impl Simulation {
                 step: self.step + 1,
                 message: e.to_string(),
             })?;
+        lap(&mut stages.fluid);
         self.compute_stress()?;
+        lap(&mut stages.stress);
         self.update_parcels();
+        lap(&mut stages.update);
         let left = self.remove_exited();
         let mut injected = 0;
         for injector in &mut self.injectors {
@@ -746,6 +791,8 @@ impl Simulation {
         diag.converged = report.converged;
         diag.injected = injected;
         diag.left = left;
+        lap(&mut stages.sort_and_map);
+        diag.stages = stages;
         diag.wall_seconds = started.elapsed().as_secs_f64();
         self.last = diag;
         self.check_finite()?;

@@ -127,6 +127,23 @@ fn soa(s: &Setup, p: &mut Parcels) {
     }
 }
 
+/// SoA on all threads: chunks of 4096 parcels.
+fn soa_parallel(s: &Setup, p: &mut Parcels) {
+    use rayon::prelude::*;
+    const CHUNK: usize = 4096;
+    p.position
+        .par_chunks_mut(CHUNK)
+        .zip(p.velocity.par_chunks_mut(CHUNK))
+        .zip(p.radius.par_chunks(CHUNK))
+        .for_each(|((x, v), r)| {
+            for i in 0..x.len() {
+                let (xn, vn) = one(s, x[i], v[i], r[i]);
+                x[i] = xn;
+                v[i] = vn;
+            }
+        });
+}
+
 fn aos(s: &Setup, p: &mut [ParcelAos]) {
     for q in p.iter_mut() {
         let (x, v) = one(s, q.position, q.velocity, q.radius);
@@ -153,6 +170,13 @@ fn bench(c: &mut Criterion) {
         b.iter_batched_ref(
             || parcels.clone(),
             |p| soa(&s, black_box(p)),
+            BatchSize::LargeInput,
+        )
+    });
+    g.bench_function("soa_all_threads", |b| {
+        b.iter_batched_ref(
+            || parcels.clone(),
+            |p| soa_parallel(&s, black_box(p)),
             BatchSize::LargeInput,
         )
     });

@@ -58,7 +58,7 @@ pub fn reynolds_number(
 /// Cd = 0.44 θf^−2.65 for Re ≥ 1000. The paper's text prints 0.5 for the
 /// 0.15: with 0.5 the branches disagree at Re = 1000 (Cd·θf^2.65 = 1.41
 /// against 0.44), while the Schiller–Naumann 0.15 (the paper's reference
-/// [4], Gidaspow) joins them (0.438 against 0.44). This is infinite at
+/// \[4\], Gidaspow) joins them (0.438 against 0.44). This is infinite at
 /// Re = 0; use [`DragLaw::coefficient`] for D, which is finite there.
 pub fn drag_coefficient(reynolds: f64, fluid_fraction: f64) -> f64 {
     let h = hindrance(fluid_fraction);

@@ -114,7 +114,7 @@ impl RadiusDistribution {
         }
     }
 
-    /// The expected particle volume E[4/3 π r³] (m³), exact for a single
+    /// The expected particle volume ⟨4/3 π r³⟩ (m³), exact for a single
     /// radius and by composite Simpson quadrature (2000 intervals) of the
     /// truncated density otherwise.
     pub fn mean_particle_volume(&self) -> f64 {

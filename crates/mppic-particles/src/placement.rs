@@ -1,7 +1,7 @@
 //! Initial parcel placement in a box region at a target volume fraction.
 //!
 //! The particles per parcel follow from the target: n = θp V_region /
-//! (N E[V_particle]), with N the realised parcel count and E[V] the mean
+//! (N ⟨V_particle⟩), with N the realised parcel count and ⟨V⟩ the mean
 //! particle volume of the species' radius distribution (exact for a single
 //! size), so every parcel carries the same number of particles and the
 //! particle-number size distribution is the species' one.

@@ -1,0 +1,552 @@
+//! `cargo xtask verify`: the paper's problems (BENCHMARKS.md) run from the
+//! shipped case files, each metric computed as BENCHMARKS.md defines it.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use mppic_core::{CaseFile, Simulation};
+use mppic_grid::BoundaryKind;
+
+use crate::metrics;
+
+/// One line of the report.
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// Problem label.
+    pub problem: String,
+    /// What is checked.
+    pub check: String,
+    /// The measured value, formatted.
+    pub measured: String,
+    /// The tolerance, formatted.
+    pub tolerance: String,
+    /// Run time of the problem (s).
+    pub seconds: f64,
+    /// Whether it passed.
+    pub pass: bool,
+}
+
+/// How big a run: the paper's size, or the reduced quick set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Size {
+    /// The paper's size.
+    Full,
+    /// Reduced grids, parcels and times (CI).
+    Quick,
+}
+
+/// Read a shipped case.
+pub fn load(name: &str) -> CaseFile {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../cases")
+        .join(name);
+    let (case, text) = CaseFile::read(&path).unwrap_or_else(|e| panic!("{e}"));
+    case.validate(&text, &path)
+        .unwrap_or_else(|e| panic!("{e}"));
+    case
+}
+
+fn row(
+    problem: &str,
+    check: &str,
+    measured: String,
+    tolerance: &str,
+    seconds: f64,
+    pass: bool,
+) -> Row {
+    Row {
+        problem: problem.into(),
+        check: check.into(),
+        measured,
+        tolerance: tolerance.into(),
+        seconds,
+        pass,
+    }
+}
+
+/// Step `sim` to `end`, calling `observe` after every step; stops on the
+/// first error and reports it.
+fn run_to(
+    sim: &mut Simulation,
+    end: f64,
+    mut observe: impl FnMut(&Simulation),
+) -> Result<(), String> {
+    let steps = ((end - sim.time()) / sim.dt()).round() as u64;
+    for _ in 0..steps {
+        sim.step().map_err(|e| e.to_string())?;
+        observe(sim);
+    }
+    Ok(())
+}
+
+fn near(t: f64, mark: f64, dt: f64) -> bool {
+    (t - mark).abs() < 0.5 * dt
+}
+
+fn profile(sim: &Simulation, axis: usize) -> (Vec<f64>, Vec<f64>) {
+    let g = sim.grid();
+    let p = metrics::plane_average(sim.volume_fraction().as_slice(), g.cells(), axis);
+    let z = metrics::centres(g.cells()[axis], g.spacing()[axis], g.origin()[axis]);
+    (p, z)
+}
+
+fn finite_and_mass(
+    label: &str,
+    sim: &Simulation,
+    outcome: &Result<(), String>,
+    seconds: f64,
+    rows: &mut Vec<Row>,
+) {
+    let d = sim.last_diagnostics();
+    let scale = d.mass_inside.max(d.mass_in).max(1e-300);
+    let ok = outcome.is_ok() && (d.mass_imbalance.abs() <= 1e-12 * scale);
+    let measured = match outcome {
+        Ok(()) => format!(
+            "finite; mass imbalance {:.1e} of {:.3e} kg",
+            d.mass_imbalance, d.mass_inside
+        ),
+        Err(e) => format!("stopped: {e}"),
+    };
+    rows.push(row(
+        label,
+        "finite fields, exact parcel mass",
+        measured,
+        "no NaN/Inf; |imbalance| ≤ 1e-12 × mass",
+        seconds,
+        ok,
+    ));
+}
+
+/// Problem A: one-dimensional layered sedimentation.
+pub fn problem_a(size: Size) -> Vec<Row> {
+    let mut case = load("sedimentation-1d.ron");
+    let times: Vec<f64> = match size {
+        Size::Full => vec![1.0, 2.0, 3.0, 4.0],
+        Size::Quick => {
+            case.initial[0].parcels = 13_000;
+            vec![1.0, 2.0]
+        }
+    };
+    let label = if size == Size::Quick {
+        "A (quick)"
+    } else {
+        "A"
+    };
+    let end = *times.last().unwrap();
+    let started = Instant::now();
+    let mut sim = Simulation::new(case).expect("problem A sets up");
+    let reference = metrics::DriftFlux::problem_a();
+    let mut errors = Vec::new();
+    let mut shocks = Vec::new();
+    let mut spread = 0.0f64;
+    let outcome = run_to(&mut sim, end, |sim| {
+        let g = sim.grid();
+        let [nx, ny, nz] = g.cells();
+        let theta = sim.volume_fraction().as_slice();
+        for i in 0..nx {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for k in 0..nz {
+                for j in 0..ny {
+                    let v = theta[i + nx * (j + ny * k)];
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            spread = spread.max(hi - lo);
+        }
+        if let Some(&t) = times.iter().find(|&&t| near(sim.time(), t, sim.dt())) {
+            let (p, x) = profile(sim, 0);
+            let f = metrics::piecewise_linear(&p, &x);
+            errors.push((
+                t,
+                metrics::relative_l1(&f, |x| reference.theta(x, t), 0.0, 1.0, 20_000),
+            ));
+            shocks.push((
+                t,
+                metrics::crossing_from_above(&p, &x, 0.1),
+                reference.shock(t),
+            ));
+        }
+    });
+    let seconds = started.elapsed().as_secs_f64();
+    let mut rows = Vec::new();
+    for (t, e) in &errors {
+        rows.push(row(
+            label,
+            &format!("relative L1 error at t = {t} s"),
+            format!("{e:.4}"),
+            "≤ 0.08",
+            seconds,
+            *e <= 0.08,
+        ));
+    }
+    for (t, got, want) in &shocks {
+        let (measured, pass) = match got {
+            Some(x) => (
+                format!("{x:.4} m (ref {want:.4})"),
+                (x - want).abs() <= 0.03,
+            ),
+            None => ("no crossing of 0.1".to_string(), false),
+        };
+        rows.push(row(
+            label,
+            &format!("top shock at t = {t} s"),
+            measured,
+            "within 0.03 m",
+            seconds,
+            pass,
+        ));
+    }
+    if errors.len() < times.len() {
+        rows.push(row(
+            label,
+            "reached every comparison time",
+            format!("{} of {}", errors.len(), times.len()),
+            "all",
+            seconds,
+            false,
+        ));
+    }
+    rows.push(row(
+        label,
+        &format!("one-dimensional to {end} s"),
+        format!("max y–z spread {spread:.2e}"),
+        "≤ 0.01",
+        seconds,
+        spread <= 0.01,
+    ));
+    finite_and_mass(label, &sim, &outcome, seconds, &mut rows);
+    rows
+}
+
+/// Problem B: Rayleigh–Taylor mixing, one Atwood number.
+pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
+    let mut case = load(file);
+    let label = match size {
+        Size::Full => format!("B A={atwood:.4}"),
+        Size::Quick => {
+            case.domain.cells = [20, 20, 40];
+            case.initial[0].parcels = 66_250;
+            format!("B A={atwood:.4} (quick)")
+        }
+    };
+    let g = -case.gravity[2];
+    let end = case.time.end;
+    let started = Instant::now();
+    let mut sim = Simulation::new(case).expect("problem B sets up");
+    let cell = sim.grid().spacing()[2];
+    let half_height = 0.5 * sim.grid().extent()[2];
+    let (mut times, mut widths) = (Vec::new(), Vec::new());
+    let mut stop = false;
+    let dt = sim.dt();
+    let steps = ((end - sim.time()) / dt).round() as u64;
+    let mut outcome = Ok(());
+    for _ in 0..steps {
+        if stop {
+            break;
+        }
+        if let Err(e) = sim.step() {
+            outcome = Err(e.to_string());
+            break;
+        }
+        let (p, z) = profile(&sim, 2);
+        if let Some(h) = metrics::mixing_half_width(&p, &z, 0.2) {
+            times.push(sim.time());
+            widths.push(h);
+            // Past the fit window the layer feels the walls: stop there.
+            stop = h > 0.75 * half_height;
+        }
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let mut rows = Vec::new();
+    match metrics::fit_alpha(&times, &widths, atwood, g, cell, half_height) {
+        Some((alpha, r2, n)) => {
+            rows.push(row(
+                &label,
+                "fitted α",
+                format!("{alpha:.4} ({n} samples)"),
+                "0.03 ≤ α ≤ 0.10",
+                seconds,
+                (0.03..=0.10).contains(&alpha),
+            ));
+            rows.push(row(
+                &label,
+                "√h straight over the window",
+                format!("R² = {r2:.4}"),
+                "R² ≥ 0.95",
+                seconds,
+                r2 >= 0.95,
+            ));
+        }
+        None => {
+            let hmax = widths.iter().cloned().fold(0.0, f64::max);
+            rows.push(row(
+                &label,
+                "fitted α",
+                format!("no fit window (h max {hmax:.4} m)"),
+                "0.03 ≤ α ≤ 0.10",
+                seconds,
+                false,
+            ));
+        }
+    }
+    finite_and_mass(&label, &sim, &outcome, seconds, &mut rows);
+    rows
+}
+
+/// Problem C: gravity-dominated sedimentation to close pack.
+pub fn problem_c(size: Size) -> Vec<Row> {
+    let mut case = load("gravity-settling.ron");
+    let label = match size {
+        Size::Full => "C",
+        Size::Quick => {
+            case.initial[0].parcels = 40_000;
+            case.time.end = 0.6;
+            "C (quick)"
+        }
+    };
+    let end = case.time.end;
+    let started = Instant::now();
+    let mut sim = Simulation::new(case).expect("problem C sets up");
+    let (mut i010, mut i015, mut top030, mut top_end) = (None, None, None, None);
+    let (mut max_cell, mut max_plane) = (0.0f64, 0.0f64);
+    let outcome = run_to(&mut sim, end, |sim| {
+        let t = sim.time();
+        let (p, z) = profile(sim, 2);
+        if near(t, 0.1, sim.dt()) {
+            i010 = metrics::crossing_from_above(&p, &z, 0.15);
+        }
+        if near(t, 0.15, sim.dt()) {
+            i015 = metrics::crossing_from_above(&p, &z, 0.15);
+        }
+        if near(t, 0.3, sim.dt()) {
+            top030 = metrics::crossing_from_above(&p, &z, 0.3);
+        }
+        if t > 0.3 + 0.5 * sim.dt() {
+            max_cell = max_cell.max(sim.volume_fraction().max());
+            max_plane = max_plane.max(p.iter().cloned().fold(0.0, f64::max));
+        }
+        top_end = metrics::crossing_from_above(&p, &z, 0.3);
+    });
+    let seconds = started.elapsed().as_secs_f64();
+    let g = sim.grid();
+    let (nx, ny, nz) = (g.cells()[0], g.cells()[1], g.cells()[2]);
+    let dz = g.spacing()[2];
+    let below: Vec<f64> = (0..nz)
+        .filter(|k| (*k as f64 + 0.5) * dz < 0.14)
+        .flat_map(|k| (0..nx * ny).map(move |c| c + k * nx * ny))
+        .map(|c| sim.volume_fraction()[c])
+        .collect();
+    let mean_below = below.iter().sum::<f64>() / below.len().max(1) as f64;
+    let mut rows = Vec::new();
+    let opt = |v: Option<f64>| {
+        v.map(|v| format!("{v:.4} m"))
+            .unwrap_or_else(|| "none".into())
+    };
+    let within = |v: Option<f64>, r: f64, tol: f64| v.is_some_and(|v| (v - r).abs() <= tol);
+    rows.push(row(
+        label,
+        "interface at 0.10 s (ref 0.2576; free fall 0.251)",
+        opt(i010),
+        "within 0.01 m of 0.2576",
+        seconds,
+        within(i010, 0.2576, 0.01),
+    ));
+    rows.push(row(
+        label,
+        "interface at 0.15 s (ref 0.2131; free fall 0.190)",
+        opt(i015),
+        "within 0.01 m of 0.2131",
+        seconds,
+        within(i015, 0.2131, 0.01),
+    ));
+    rows.push(row(
+        label,
+        "bed top at 0.3 s",
+        opt(top030),
+        "0.15 ± 0.01 m",
+        seconds,
+        within(top030, 0.15, 0.01),
+    ));
+    rows.push(row(
+        label,
+        &format!("bed top at {end} s"),
+        opt(top_end),
+        "0.15 ± 0.01 m",
+        seconds,
+        within(top_end, 0.15, 0.01),
+    ));
+    let moved = match (top030, top_end) {
+        (Some(a), Some(b)) => Some((a - b).abs()),
+        _ => None,
+    };
+    rows.push(row(
+        label,
+        &format!("bed top moves, 0.3 s to {end} s"),
+        moved.map(|m| format!("{m:.4} m")).unwrap_or("n/a".into()),
+        "≤ 0.005 m",
+        seconds,
+        moved.is_some_and(|m| m <= 0.005),
+    ));
+    rows.push(row(
+        label,
+        "largest cell θp after 0.3 s",
+        format!("{max_cell:.4}"),
+        "≤ 0.66",
+        seconds,
+        max_cell <= 0.66,
+    ));
+    rows.push(row(
+        label,
+        "largest plane-averaged θp after 0.3 s",
+        format!("{max_plane:.4}"),
+        "≤ 0.63",
+        seconds,
+        max_plane <= 0.63,
+    ));
+    rows.push(row(
+        label,
+        &format!("mean θp below 0.14 m at {end} s"),
+        format!("{mean_below:.4}"),
+        "reported",
+        seconds,
+        true,
+    ));
+    finite_and_mass(label, &sim, &outcome, seconds, &mut rows);
+    rows
+}
+
+/// Problem D: a particle jet onto a plate.
+pub fn problem_d(size: Size) -> Vec<Row> {
+    let mut case = load("particle-jet.ron");
+    let label = match size {
+        Size::Full => "D",
+        Size::Quick => {
+            case.time.end = 0.1;
+            "D (quick)"
+        }
+    };
+    let end = case.time.end;
+    let close_pack = 0.5;
+    let started = Instant::now();
+    let mut sim = Simulation::new(case).expect("problem D sets up");
+    // Bottom-layer cells whose centres lie within 1.5 cm of the jet axis.
+    let g = sim.grid().clone();
+    let [nx, ny, _] = g.cells();
+    let h = g.spacing();
+    let under: Vec<usize> = (0..ny)
+        .flat_map(|j| (0..nx).map(move |i| (i, j)))
+        .filter(|&(i, j)| {
+            let (x, y) = (
+                (i as f64 + 0.5) * h[0] - 0.135,
+                (j as f64 + 0.5) * h[1] - 0.135,
+            );
+            (x * x + y * y).sqrt() <= 0.015
+        })
+        .map(|(i, j)| i + nx * j)
+        .collect();
+    let tube_speed = |sim: &Simulation| {
+        let layout = sim.boundary();
+        let (na, _, faces) = layout.side_faces(mppic_grid::Side::ZMax);
+        let v = sim.fluid().velocity.z.as_slice();
+        let top = g.cells()[2] * na * g.cells()[1];
+        let (mut sum, mut area) = (0.0, 0.0);
+        for (n, f) in faces.iter().enumerate() {
+            if matches!(layout.kind_of(*f), BoundaryKind::PressureInlet { .. }) {
+                sum += -v[top + n] * f.open_fraction;
+                area += f.open_fraction;
+            }
+        }
+        if area > 0.0 {
+            sum / area
+        } else {
+            0.0
+        }
+    };
+    let (mut peak, mut highest) = (0.0f64, 0.0f64);
+    let mut speed = 0.0;
+    let outcome = run_to(&mut sim, end, |sim| {
+        let theta = sim.volume_fraction().as_slice();
+        let mean = under.iter().map(|&c| theta[c]).sum::<f64>() / under.len() as f64;
+        peak = peak.max(mean);
+        highest = highest.max(mean);
+        speed = tube_speed(sim);
+    });
+    let seconds = started.elapsed().as_secs_f64();
+    let mut rows = Vec::new();
+    rows.push(row(
+        label,
+        "under-jet θp reaches",
+        format!("{peak:.4}"),
+        "≥ 0.45 (0.9 θcp)",
+        seconds,
+        peak >= 0.9 * close_pack,
+    ));
+    rows.push(row(
+        label,
+        "under-jet θp never exceeds",
+        format!("{highest:.4}"),
+        "≤ 0.525 (1.05 θcp)",
+        seconds,
+        highest <= 1.05 * close_pack,
+    ));
+    rows.push(row(
+        label,
+        &format!("parcels in the box at {end} s"),
+        format!("{} (paper: 70,797 at 0.8 s)", sim.parcels().len()),
+        "reported",
+        seconds,
+        true,
+    ));
+    rows.push(row(
+        label,
+        "gas speed in the tube",
+        format!("{speed:.2} m/s (paper: about 25)"),
+        "reported",
+        seconds,
+        true,
+    ));
+    finite_and_mass(label, &sim, &outcome, seconds, &mut rows);
+    rows
+}
+
+/// Print the table; true when everything passed.
+pub fn report(rows: &[Row], size: Size) -> bool {
+    println!();
+    if size == Size::Quick {
+        println!("Quick set: reduced parcels/grids/times (see each label); every check is held to the full-size tolerance of BENCHMARKS.md.");
+    }
+    let w = [14, 52, 36, 40, 9];
+    println!(
+        "{:<w0$} {:<w1$} {:<w2$} {:<w3$} {:>w4$}  result",
+        "problem",
+        "check",
+        "measured",
+        "tolerance",
+        "run (s)",
+        w0 = w[0],
+        w1 = w[1],
+        w2 = w[2],
+        w3 = w[3],
+        w4 = w[4]
+    );
+    for r in rows {
+        println!(
+            "{:<w0$} {:<w1$} {:<w2$} {:<w3$} {:>w4$.1}  {}",
+            r.problem,
+            r.check,
+            r.measured,
+            r.tolerance,
+            r.seconds,
+            if r.pass { "PASS" } else { "FAIL" },
+            w0 = w[0],
+            w1 = w[1],
+            w2 = w[2],
+            w3 = w[3],
+            w4 = w[4]
+        );
+    }
+    let failed = rows.iter().filter(|r| !r.pass).count();
+    println!("\n{} passed, {} failed", rows.len() - failed, failed);
+    failed == 0
+}

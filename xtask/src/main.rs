@@ -29,10 +29,59 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
     },
+    /// Run any case file and print its plane-averaged θp along an axis.
+    Profile {
+        /// The case file.
+        case: std::path::PathBuf,
+        /// End time (s).
+        #[arg(long)]
+        end: f64,
+        /// Print every this many steps.
+        #[arg(long, default_value_t = 25)]
+        every: u64,
+        /// Axis (0, 1, 2).
+        #[arg(long, default_value_t = 2)]
+        axis: usize,
+    },
 }
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Profile {
+            case,
+            end,
+            every,
+            axis,
+        } => {
+            let (case, text) = mppic_core::CaseFile::read(&case).unwrap_or_else(|e| panic!("{e}"));
+            let path = std::path::PathBuf::from("case");
+            case.validate(&text, &path)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let mut sim = mppic_core::Simulation::new(case).expect("sets up");
+            while sim.time() < end - 0.5 * sim.dt() {
+                let d = sim.step().expect("step");
+                if sim.step_count() % every == 0 {
+                    let g = sim.grid();
+                    let p =
+                        metrics::plane_average(sim.volume_fraction().as_slice(), g.cells(), axis);
+                    let s: Vec<String> = p.iter().map(|v| format!("{v:.3}")).collect();
+                    let st: Vec<String> = d
+                        .stages
+                        .named()
+                        .iter()
+                        .map(|(n, t)| format!("{n} {:.1}ms", t * 1e3))
+                        .collect();
+                    println!(
+                        "t={:.4} max={:.4} [{}]  ({})",
+                        d.time,
+                        d.max_volume_fraction,
+                        s.join(" "),
+                        st.join(", ")
+                    );
+                }
+            }
+            ExitCode::SUCCESS
+        }
         Command::Verify { quick, only } => {
             let size = if quick { Size::Quick } else { Size::Full };
             let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));

@@ -250,6 +250,15 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
             break;
         }
         let (p, z) = profile(&sim, 2);
+        if std::env::var_os("XTASK_TRACE").is_some() && sim.step_count() % 10 == 0 {
+            let c: Vec<String> = p.iter().map(|v| format!("{:.2}", v / 0.2)).collect();
+            eprintln!(
+                "t={:.3} h={:?} c={}",
+                sim.time(),
+                metrics::mixing_half_width(&p, &z, 0.2),
+                c.join(" ")
+            );
+        }
         if let Some(h) = metrics::mixing_half_width(&p, &z, 0.2) {
             times.push(sim.time());
             widths.push(h);
@@ -471,6 +480,20 @@ pub fn problem_d(size: Size) -> Vec<Row> {
         peak = peak.max(mean);
         highest = highest.max(mean);
         speed = tube_speed(sim);
+        if std::env::var_os("XTASK_TRACE").is_some() && sim.step_count() % 100 == 0 {
+            let d = sim.last_diagnostics();
+            let g = sim.grid();
+            let [nx, ny, nz] = g.cells();
+            let col: Vec<String> = (0..nz)
+                .map(|k| format!("{:.2}", sim.volume_fraction()[11 + nx * (11 + ny * k)]))
+                .collect();
+            let w = sim.fluid().velocity.z.as_slice();
+            let wc: Vec<String> = (0..=nz)
+                .map(|k| format!("{:.1}", w[11 + nx * (11 + ny * k)]))
+                .collect();
+            eprintln!("   axis θp(z) [{}]  w(z) [{}]", col.join(" "), wc.join(" "));
+            eprintln!("D t={:.4} tube={speed:.3} m/s under={mean:.4} parcels={} maxθ={:.3} umax={:.2} p_iter={} outer={} conv={}", sim.time(), d.parcels, d.max_volume_fraction, d.max_fluid_velocity, d.pressure_iterations, d.outer_iterations, d.converged);
+        }
     });
     let seconds = started.elapsed().as_secs_f64();
     let mut rows = Vec::new();

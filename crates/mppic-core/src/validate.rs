@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use mppic_grid::{BoundaryKind, Grid, PatchRegion};
+use mppic_particles::placement::PlacementPattern;
 use mppic_particles::{DragModel, FluidProperties, RadiusDistribution, StressModel};
 
 use crate::case::{CaseError, CaseFile, FeedVelocity};
@@ -64,8 +65,24 @@ fn in_range(
     };
     Err(Problem {
         path,
-        message: format!("must be in {l}{lo:e}, {hi:e}{r}{unit}, got {value}"),
+        message: format!(
+            "must be in {l}{}, {}{r}{unit}, got {}",
+            num(lo),
+            num(hi),
+            num(value)
+        ),
     })
+}
+
+/// A number as a reader writes it: plain for moderate magnitudes
+/// (`0.6`, `100000`), scientific otherwise (`1e-300`, `1e9`).
+fn num(x: f64) -> String {
+    let a = x.abs();
+    if x == 0.0 || !x.is_finite() || (1e-3..1e6).contains(&a) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
 }
 
 impl CaseFile {
@@ -89,6 +106,19 @@ impl CaseFile {
             return Err(Problem {
                 path: vec![key("name")],
                 message: "must not be empty".into(),
+            });
+        }
+        // The recording is `<out>/<name>.mcap`: the name must be a plain file name.
+        if self.name.contains(['/', '\\'])
+            || self.name.chars().any(char::is_control)
+            || self.name.starts_with('.')
+        {
+            return Err(Problem {
+                path: vec![key("name")],
+                message: format!(
+                    "must be a plain file name (no `/`, `\\`, control characters or leading `.`), got {:?}",
+                    self.name
+                ),
             });
         }
         let d = &self.domain;
@@ -293,11 +323,33 @@ impl CaseFile {
                 true,
                 "",
             )?;
-            if r.parcels > 100_000_000 {
+            if r.parcels == 0 || r.parcels > 100_000_000 {
                 return Err(Problem {
                     path: p("parcels"),
-                    message: format!("must be at most 1e8, got {}", r.parcels),
+                    message: format!(
+                        "must be in [1, 1e8] (leave the region out for none), got {}",
+                        r.parcels
+                    ),
                 });
+            }
+            if r.placement == PlacementPattern::Lattice {
+                for a in 0..3 {
+                    let h = d.size[a] / d.cells[a] as f64;
+                    let s0 = (r.min[a] - lo[a]) / h;
+                    let s1 = (r.max[a] - lo[a]) / h;
+                    if (s0 - s0.round()).abs() > 1e-9 || (s1 - s1.round()).abs() > 1e-9 {
+                        return Err(Problem {
+                            path: p("placement"),
+                            message: format!(
+                                "a Lattice region must start and end on cell faces; along {} it spans {}–{} m on cells of {} m (use UniformRandom or align min/max)",
+                                ["x", "y", "z"][a],
+                                num(r.min[a]),
+                                num(r.max[a]),
+                                num(h)
+                            ),
+                        });
+                    }
+                }
             }
         }
         if let Some(stress) = &self.stress {
@@ -320,8 +372,14 @@ impl CaseFile {
                 StressModel::Lun(l) => {
                     in_range(p("close_pack"), l.close_pack, 0.0, 1.0, true, true, "")?;
                     in_range(p("restitution"), l.restitution, 0.0, 1.0, false, false, "")?;
+                    in_range(p("epsilon"), l.epsilon, 0.0, 0.1, true, false, "")?;
                 }
             }
+            // The model's own checks (tighter bounds such as θcp in [1e-6, 1 − 1e-6]).
+            stress.model.validate().map_err(|e| Problem {
+                path: vec![key("stress"), key("model")],
+                message: e.to_string(),
+            })?;
             let l = |k: &'static str| vec![key("stress"), key("limiter"), key(k)];
             in_range(
                 l("restitution"),
@@ -343,6 +401,10 @@ impl CaseFile {
                     "(factor f)",
                 )?;
             }
+            stress.limiter.validate().map_err(|e| Problem {
+                path: vec![key("stress"), key("limiter")],
+                message: e.to_string(),
+            })?;
         }
         for (i, b) in self.boundaries.iter().enumerate() {
             let p = |k| vec![key("boundaries"), Segment::Index(i), key(k)];
@@ -686,4 +748,137 @@ fn locate(text: &str, path: &[Segment]) -> Option<usize> {
         }
     }
     found.map(|at| text[..at].matches('\n').count() + 1)
+}
+
+impl CaseFile {
+    /// Read, parse and validate a case file: what `mppic run` and
+    /// `mppic check` do first. A parse error is given the field path it lies
+    /// in (see [`CaseError::with_field_from`]).
+    pub fn load(path: &Path) -> Result<(Self, String), CaseError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CaseError {
+            file: path.to_path_buf(),
+            line: None,
+            column: None,
+            field: None,
+            message: format!("cannot read the case file: {e}"),
+        })?;
+        let case = Self::parse(&text, path).map_err(|e| e.with_field_from(&text))?;
+        case.validate(&text, path)?;
+        Ok((case, text))
+    }
+}
+
+impl CaseError {
+    /// Fill in [`CaseError::field`] of a parse error from its line and
+    /// column: the path of keys (and list indices) enclosing that position
+    /// in `text`, e.g. `domain.cells` for a wrong type in the cell counts.
+    pub fn with_field_from(mut self, text: &str) -> Self {
+        if self.field.is_none() {
+            if let (Some(line), Some(col)) = (self.line, self.column) {
+                self.field = field_at(text, line, col);
+            }
+        }
+        self
+    }
+}
+
+/// The field path enclosing 1-based `line` and `col` (characters) of `text`.
+fn field_at(text: &str, line: usize, col: usize) -> Option<String> {
+    // Byte offset of the position.
+    let mut offset = 0usize;
+    for _ in 1..line {
+        offset += text.get(offset..)?.find('\n')? + 1;
+    }
+    let rest = &text[offset..];
+    offset += rest
+        .char_indices()
+        .nth(col.saturating_sub(1))
+        .map_or(rest.len(), |(i, _)| i);
+    let clean = strip_comments(text);
+    let b = &clean[..offset.min(clean.len())];
+
+    /// One open bracket: the path segment it adds, whether it is a `[` list
+    /// (and its element index), and the key last seen directly inside it.
+    struct Frame {
+        segment: Option<String>,
+        list: bool,
+        index: usize,
+        key: Option<String>,
+    }
+    let mut stack = vec![Frame {
+        segment: None,
+        list: false,
+        index: 0,
+        key: None,
+    }];
+    let mut i = 0;
+    while i < b.len() {
+        let c = b[i];
+        if c == b'"' {
+            i += 1;
+            while i < b.len() && b[i] != b'"' {
+                i += if b[i] == b'\\' { 2 } else { 1 };
+            }
+            i += 1;
+        } else if c.is_ascii_alphabetic() || c == b'_' {
+            let start = i;
+            while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                i += 1;
+            }
+            let mut j = i;
+            while j < b.len() && b[j].is_ascii_whitespace() {
+                j += 1;
+            }
+            if j < b.len() && b[j] == b':' && b.get(j + 1) != Some(&b':') {
+                let word = String::from_utf8_lossy(&b[start..i]).into_owned();
+                if let Some(top) = stack.last_mut() {
+                    top.key = Some(word);
+                }
+                i = j + 1;
+            }
+        } else if c.is_ascii_digit() || c == b'.' || c == b'-' || c == b'+' {
+            while i < b.len() && (b[i].is_ascii_alphanumeric() || b"._+-".contains(&b[i])) {
+                i += 1;
+            }
+        } else if c == b'(' || c == b'[' || c == b'{' {
+            let top = stack.last();
+            let segment = top.and_then(|t| {
+                t.key
+                    .clone()
+                    .or_else(|| t.list.then(|| format!("[{}]", t.index)))
+            });
+            stack.push(Frame {
+                segment,
+                list: c == b'[',
+                index: 0,
+                key: None,
+            });
+            i += 1;
+        } else if c == b')' || c == b']' || c == b'}' {
+            if stack.len() > 1 {
+                stack.pop();
+            }
+            i += 1;
+        } else if c == b',' {
+            if let Some(top) = stack.last_mut() {
+                top.key = None;
+                top.index += 1;
+            }
+            i += 1;
+        } else {
+            i += 1;
+        }
+    }
+    let mut path = String::new();
+    let segments = stack
+        .iter()
+        .filter_map(|f| f.segment.as_deref())
+        .chain(stack.last().and_then(|f| f.key.as_deref()));
+    for seg in segments {
+        if !path.is_empty() && !seg.starts_with('[') {
+            path.push('.');
+        }
+        path.push_str(seg);
+    }
+    (!path.is_empty()).then_some(path)
 }

@@ -16,8 +16,20 @@ fn main() {
     };
     let args: Vec<String> = std::env::args().collect();
     let with_cholesky = args.iter().any(|a| a == "--cholesky");
+    // `--repeat N`: median of N warm solves (default 1).
+    let repeats = args
+        .iter()
+        .position(|a| a == "--repeat")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse::<usize>().ok())
+        .unwrap_or(1)
+        .max(1);
+    let only_mg = args.iter().any(|a| a == "--multigrid-only");
     for dims in [[40, 40, 80], [50, 50, 90], [15, 15, 40], [24, 24, 14]] {
-        let mut kinds = vec![PressureSolver::MultigridCg, PressureSolver::JacobiCg];
+        let mut kinds = vec![PressureSolver::MultigridCg];
+        if !only_mg {
+            kinds.push(PressureSolver::JacobiCg);
+        }
         if with_cholesky {
             kinds.push(PressureSolver::SparseCholesky);
         }
@@ -69,6 +81,15 @@ fn main() {
                 .collect();
             let mean = b.iter().sum::<f64>() / n as f64;
             b.iter_mut().for_each(|v| *v -= mean);
+            if let Some(mg) = sys.multigrid_mut() {
+                // Tuning knobs: MG_SWEEPS, MG_SCALE.
+                if let Some(s) = std::env::var("MG_SWEEPS").ok().and_then(|v| v.parse().ok()) {
+                    mg.sweeps = s;
+                }
+                if let Some(s) = std::env::var("MG_SCALE").ok().and_then(|v| v.parse().ok()) {
+                    mg.coarse_scale = s;
+                }
+            }
             let t0 = Instant::now();
             let ok = sys.prepare();
             let setup = t0.elapsed().as_secs_f64() * 1e3;
@@ -76,13 +97,19 @@ fn main() {
             let t1 = Instant::now();
             let out = sys.solve(&b, &mut x, &control);
             let solve = t1.elapsed().as_secs_f64() * 1e3;
-            // Second solve (warm caches, same operator).
-            x.fill(0.0);
-            let t2 = Instant::now();
-            let out2 = sys.solve(&b, &mut x, &control);
-            let solve2 = t2.elapsed().as_secs_f64() * 1e3;
+            // Repeated solves (warm caches, same operator): the median.
+            let mut times = Vec::new();
+            let mut out2 = out;
+            for _ in 0..repeats {
+                x.fill(0.0);
+                let t2 = Instant::now();
+                out2 = sys.solve(&b, &mut x, &control);
+                times.push(t2.elapsed().as_secs_f64() * 1e3);
+            }
+            times.sort_by(f64::total_cmp);
+            let solve2 = times[times.len() / 2];
             println!(
-                "{:?} {:>12?}: ok={ok} levels={} setup {setup:7.2} ms, solve {solve:8.2} ms / {solve2:8.2} ms, {} it, rel res {:.1e} (conv {})",
+                "{:?} {:>12?}: ok={ok} levels={} setup {setup:7.2} ms, solve {solve:8.2} ms / median {solve2:8.2} ms, {} it, rel res {:.1e} (conv {})",
                 dims,
                 kind,
                 sys.multigrid_depth(),

@@ -9,8 +9,11 @@
 //! plus its boundary (Dirichlet) terms. Applying it:
 //! `(A x)_c = diag_c x_c − Σ_nb K_{c,nb} x_nb` (see `docs/pressure-equation.md`).
 
+use std::cell::RefCell;
+
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use rayon::prelude::*;
 
 use crate::{PressureSolver, SolverControl};
 
@@ -18,6 +21,27 @@ use crate::{PressureSolver, SolverControl};
 /// chunks and added in chunk order, so a result does not depend on how the
 /// work is split between threads.
 const CHUNK: usize = 4096;
+
+/// Operators and vectors at least this long are processed in parallel
+/// (results do not depend on it: every cell and every reduction chunk is
+/// computed the same way on any thread).
+pub(crate) const PAR_MIN: usize = 1 << 15;
+
+/// A raw pointer shared by the rows of a red–black half sweep, which write
+/// disjoint cells and read only cells nobody writes during the sweep.
+#[derive(Clone, Copy)]
+struct SyncPtr(*mut f64);
+// SAFETY: used only under the disjointness contract of `Stencil::gs_row`.
+unsafe impl Send for SyncPtr {}
+// SAFETY: as above.
+unsafe impl Sync for SyncPtr {}
+
+impl SyncPtr {
+    #[inline]
+    fn get(self) -> *mut f64 {
+        self.0
+    }
+}
 
 /// A 7-point symmetric operator on a block of cells.
 #[derive(Debug, Clone)]
@@ -59,78 +83,217 @@ impl Stencil {
         self.diag.is_empty()
     }
 
-    /// `y = A x`.
+    /// `y = A x`. Branch-free inner loops; planes run in parallel on large
+    /// operators (each cell is computed the same way whatever the split).
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let n = self.len();
+        assert!(
+            x.len() == n && y.len() == n,
+            "stencil apply: length mismatch"
+        );
+        if n == 0 {
+            return;
+        }
+        let [nx, ny, _] = self.dims;
+        let sz = nx * ny;
+        let plane = |k: usize, yp: &mut [f64]| {
+            for (j, yr) in yp.chunks_exact_mut(nx).enumerate() {
+                self.apply_row(x, yr, j, k);
+            }
+        };
+        if n >= PAR_MIN {
+            y.par_chunks_mut(sz)
+                .enumerate()
+                .for_each(|(k, yp)| plane(k, yp));
+        } else {
+            for (k, yp) in y.chunks_mut(sz).enumerate() {
+                plane(k, yp);
+            }
+        }
+    }
+
+    /// Row (`j`, `k`) of `y = A x` into `y` (length nx).
+    #[inline]
+    fn apply_row(&self, x: &[f64], y: &mut [f64], j: usize, k: usize) {
         let [nx, ny, nz] = self.dims;
         let sy = nx;
         let sz = nx * ny;
-        for k in 0..nz {
-            for j in 0..ny {
-                let row = sy * j + sz * k;
-                for i in 0..nx {
-                    let c = row + i;
-                    let mut v = self.diag[c] * x[c];
-                    if i + 1 < nx {
-                        v -= self.cx[c] * x[c + 1];
-                    }
-                    if i > 0 {
-                        v -= self.cx[c - 1] * x[c - 1];
-                    }
-                    if j + 1 < ny {
-                        v -= self.cy[c] * x[c + sy];
-                    }
-                    if j > 0 {
-                        v -= self.cy[c - sy] * x[c - sy];
-                    }
-                    if k + 1 < nz {
-                        v -= self.cz[c] * x[c + sz];
-                    }
-                    if k > 0 {
-                        v -= self.cz[c - sz] * x[c - sz];
-                    }
-                    y[c] = v;
-                }
+        let r = sy * j + sz * k;
+        let n = nx;
+        let d = &self.diag[r..r + n];
+        let cx = &self.cx[r..r + n];
+        let xr = &x[r..r + n];
+        let y = &mut y[..n];
+        // Diagonal and the couplings along the row.
+        if n == 1 {
+            y[0] = d[0] * xr[0];
+        } else {
+            y[0] = d[0] * xr[0] - cx[0] * xr[1];
+            y[n - 1] = d[n - 1] * xr[n - 1] - cx[n - 2] * xr[n - 2];
+            let m = n - 2;
+            let (yc, dc) = (&mut y[1..n - 1], &d[1..n - 1]);
+            let (xl, xc, xh) = (&xr[..m], &xr[1..n - 1], &xr[2..]);
+            let (cl, cc) = (&cx[..m], &cx[1..n - 1]);
+            for i in 0..m {
+                yc[i] = dc[i] * xc[i] - cc[i] * xh[i] - cl[i] * xl[i];
+            }
+        }
+        // The y and z neighbours: one fused pass on interior rows, one pass
+        // per existing neighbour otherwise (same operations, same order).
+        let sub = |y: &mut [f64], c: &[f64], xn: &[f64]| {
+            let (c, xn) = (&c[..y.len()], &xn[..y.len()]);
+            for i in 0..y.len() {
+                y[i] -= c[i] * xn[i];
+            }
+        };
+        let has = [j + 1 < ny, j > 0, k + 1 < nz, k > 0];
+        if has == [true; 4] {
+            let (c1, x1) = (&self.cy[r..r + n], &x[r + sy..r + sy + n]);
+            let (c2, x2) = (&self.cy[r - sy..r - sy + n], &x[r - sy..r - sy + n]);
+            let (c3, x3) = (&self.cz[r..r + n], &x[r + sz..r + sz + n]);
+            let (c4, x4) = (&self.cz[r - sz..r - sz + n], &x[r - sz..r - sz + n]);
+            for i in 0..n {
+                y[i] = y[i] - c1[i] * x1[i] - c2[i] * x2[i] - c3[i] * x3[i] - c4[i] * x4[i];
+            }
+        } else {
+            if has[0] {
+                sub(y, &self.cy[r..], &x[r + sy..]);
+            }
+            if has[1] {
+                sub(y, &self.cy[r - sy..], &x[r - sy..]);
+            }
+            if has[2] {
+                sub(y, &self.cz[r..], &x[r + sz..]);
+            }
+            if has[3] {
+                sub(y, &self.cz[r - sz..], &x[r - sz..]);
             }
         }
     }
 
     /// One Gauss–Seidel half sweep over the cells of one colour
     /// (`(i + j + k) % 2 == colour`): red–black ordering, so the result does
-    /// not depend on the order inside the colour.
-    fn gauss_seidel_colour(&self, b: &[f64], x: &mut [f64], colour: usize) {
+    /// not depend on the order inside the colour (nor on the thread count:
+    /// a cell of one colour reads only cells of the other).
+    fn gauss_seidel_colour(&self, b: &[f64], inv_diag: &[f64], x: &mut [f64], colour: usize) {
+        let n = self.len();
+        assert!(b.len() == n && inv_diag.len() == n && x.len() == n);
+        if n == 0 {
+            return;
+        }
+        let [_, ny, nz] = self.dims;
+        let ptr = SyncPtr(x.as_mut_ptr());
+        let plane = |k: usize| {
+            for j in 0..ny {
+                // SAFETY: `ptr` points to `n` cells; this row writes only its
+                // own cells of `colour` and reads cells of the other colour,
+                // which no concurrent row writes.
+                unsafe { self.gs_row(b, inv_diag, ptr, j, k, colour) };
+            }
+        };
+        if n >= PAR_MIN {
+            (0..nz).into_par_iter().for_each(plane);
+        } else {
+            (0..nz).for_each(plane);
+        }
+    }
+
+    /// Gauss–Seidel update of the cells of `colour` on row (`j`, `k`).
+    ///
+    /// # Safety
+    /// `x` must point to `self.len()` cells, and no other thread may write
+    /// the cells this row reads (those of the other colour) meanwhile.
+    #[inline]
+    unsafe fn gs_row(
+        &self,
+        b: &[f64],
+        inv_diag: &[f64],
+        x: SyncPtr,
+        j: usize,
+        k: usize,
+        colour: usize,
+    ) {
+        let x = x.get();
         let [nx, ny, nz] = self.dims;
         let sy = nx;
         let sz = nx * ny;
-        for k in 0..nz {
-            for j in 0..ny {
-                let row = sy * j + sz * k;
-                let start = (colour + j + k) % 2;
-                let mut i = start;
-                while i < nx {
-                    let c = row + i;
-                    let mut v = b[c];
-                    if i + 1 < nx {
-                        v += self.cx[c] * x[c + 1];
-                    }
-                    if i > 0 {
-                        v += self.cx[c - 1] * x[c - 1];
-                    }
-                    if j + 1 < ny {
-                        v += self.cy[c] * x[c + sy];
-                    }
-                    if j > 0 {
-                        v += self.cy[c - sy] * x[c - sy];
-                    }
-                    if k + 1 < nz {
-                        v += self.cz[c] * x[c + sz];
-                    }
-                    if k > 0 {
-                        v += self.cz[c - sz] * x[c - sz];
-                    }
-                    x[c] = v / self.diag[c];
-                    i += 2;
-                }
+        let r = sy * j + sz * k;
+        let n = nx;
+        let cx = &self.cx[r..r + n];
+        let bb = &b[r..r + n];
+        let id = &inv_diag[r..r + n];
+        let start = (colour + j + k) % 2;
+        let has = [j + 1 < ny, j > 0, k + 1 < nz, k > 0];
+        let (cyp, cym, czp, czm) = (
+            if has[0] { &self.cy[r..r + n] } else { &[][..] },
+            if has[1] {
+                &self.cy[r - sy..r - sy + n]
+            } else {
+                &[][..]
+            },
+            if has[2] { &self.cz[r..r + n] } else { &[][..] },
+            if has[3] {
+                &self.cz[r - sz..r - sz + n]
+            } else {
+                &[][..]
+            },
+        );
+        let rd = |c: usize| unsafe { *x.add(c) };
+        // Couplings across rows, for cell i of the row.
+        let cross = |i: usize| {
+            let c = r + i;
+            let mut v = 0.0;
+            if has[0] {
+                v += cyp[i] * rd(c + sy);
             }
+            if has[1] {
+                v += cym[i] * rd(c - sy);
+            }
+            if has[2] {
+                v += czp[i] * rd(c + sz);
+            }
+            if has[3] {
+                v += czm[i] * rd(c - sz);
+            }
+            v
+        };
+        let edge = |i: usize| {
+            let c = r + i;
+            let mut v = bb[i];
+            if i + 1 < n {
+                v += cx[i] * rd(c + 1);
+            }
+            if i > 0 {
+                v += cx[i - 1] * rd(c - 1);
+            }
+            unsafe { *x.add(c) = (v + cross(i)) * id[i] };
+        };
+        if start == 0 {
+            edge(0);
+        }
+        let first = if start == 0 { 2 } else { 1 };
+        let mut i = first;
+        if has == [true; 4] {
+            while i + 1 < n {
+                let c = r + i;
+                let v = bb[i]
+                    + cx[i] * rd(c + 1)
+                    + cx[i - 1] * rd(c - 1)
+                    + (cyp[i] * rd(c + sy) + cym[i] * rd(c - sy))
+                    + (czp[i] * rd(c + sz) + czm[i] * rd(c - sz));
+                unsafe { *x.add(c) = v * id[i] };
+                i += 2;
+            }
+        } else {
+            while i + 1 < n {
+                let c = r + i;
+                let v = bb[i] + cx[i] * rd(c + 1) + cx[i - 1] * rd(c - 1);
+                unsafe { *x.add(c) = (v + cross(i)) * id[i] };
+                i += 2;
+            }
+        }
+        if i + 1 == n && i > 0 {
+            edge(i);
         }
     }
 
@@ -193,48 +356,101 @@ impl Stencil {
     }
 }
 
+/// Dot product of one reduction chunk (four interleaved partial sums).
+#[inline]
+fn dot_chunk(ca: &[f64], cb: &[f64]) -> f64 {
+    let mut s = [0.0f64; 4];
+    let mut ia = ca.chunks_exact(4);
+    let mut ib = cb.chunks_exact(4);
+    for (x, y) in (&mut ia).zip(&mut ib) {
+        s[0] += x[0] * y[0];
+        s[1] += x[1] * y[1];
+        s[2] += x[2] * y[2];
+        s[3] += x[3] * y[3];
+    }
+    let mut tail = 0.0;
+    for (x, y) in ia.remainder().iter().zip(ib.remainder()) {
+        tail += x * y;
+    }
+    (s[0] + s[1]) + (s[2] + s[3]) + tail
+}
+
+thread_local! {
+    static PARTIALS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Sum of per-chunk partials computed (in parallel on long vectors) by
+/// `f(chunk index)`, added in chunk order: the same bits on any number of
+/// threads.
+pub(crate) fn chunked_sum<F>(n: usize, f: F) -> f64
+where
+    F: Fn(usize) -> f64 + Sync,
+{
+    let chunks = n.div_ceil(CHUNK);
+    if n < PAR_MIN {
+        return (0..chunks).fold(0.0, |t, c| t + f(c));
+    }
+    PARTIALS.with(|p| {
+        let mut p = p.borrow_mut();
+        p.resize(chunks, 0.0);
+        p.par_iter_mut().enumerate().for_each(|(c, v)| *v = f(c));
+        p.iter().fold(0.0, |t, v| t + v)
+    })
+}
+
 /// Deterministic dot product: fixed chunks, summed in order.
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut total = 0.0;
-    for (ca, cb) in a.chunks(CHUNK).zip(b.chunks(CHUNK)) {
-        let mut s = [0.0f64; 4];
-        let mut ia = ca.chunks_exact(4);
-        let mut ib = cb.chunks_exact(4);
-        for (x, y) in (&mut ia).zip(&mut ib) {
-            s[0] += x[0] * y[0];
-            s[1] += x[1] * y[1];
-            s[2] += x[2] * y[2];
-            s[3] += x[3] * y[3];
-        }
-        let mut tail = 0.0;
-        for (x, y) in ia.remainder().iter().zip(ib.remainder()) {
-            tail += x * y;
-        }
-        total += (s[0] + s[1]) + (s[2] + s[3]) + tail;
-    }
-    total
+    let n = a.len().min(b.len());
+    chunked_sum(n, |c| {
+        let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+        dot_chunk(&a[r.clone()], &b[r])
+    })
 }
 
 /// One level of the multigrid hierarchy.
 #[derive(Debug, Clone)]
 struct Level {
     op: Stencil,
+    inv_diag: Vec<f64>,
+    /// log₂ of the agglomerate size along each axis from the finer level
+    /// (0: not coarsened along that axis; [0; 3] on the finest level).
+    shift: [u32; 3],
     x: Vec<f64>,
     b: Vec<f64>,
     r: Vec<f64>,
 }
 
+impl Level {
+    fn new(dims: [usize; 3], shift: [u32; 3]) -> Self {
+        let n = dims[0] * dims[1] * dims[2];
+        Self {
+            op: Stencil::zeros(dims),
+            inv_diag: vec![0.0; n],
+            shift,
+            x: vec![0.0; n],
+            b: vec![0.0; n],
+            r: vec![0.0; n],
+        }
+    }
+}
+
 /// Geometric multigrid V-cycle on cell agglomerates.
 ///
-/// Coarsening merges 2 × 2 × 2 cells (the last agglomerate along an odd
-/// axis holds one layer; an axis of one cell stays one cell). The coarse
-/// operator is the Galerkin product Pᵀ A P with piecewise-constant P — the
-/// sums of the fine face couplings across each coarse face and of the fine
-/// boundary terms — scaled by `coarse_scale` (½ matches re-discretisation
-/// on the coarse grid: the agglomerated operator is twice too stiff). The
-/// smoother is red–black Gauss–Seidel (pre: red, black; post: black, red),
-/// so the cycle is a symmetric positive definite preconditioner and its
-/// result is independent of the order inside a colour. The coarsest level
+/// Coarsening merges 2 cells along each coarsened axis (the last
+/// agglomerate along an odd axis holds one layer; an axis of one cell stays
+/// one cell). An axis is coarsened when its mean face coupling is at least
+/// half the strongest axis' (semi-coarsening of strongly anisotropic
+/// operators, e.g. stretched cells), so the hierarchy is chosen in
+/// [`Multigrid::setup`] from the operator. The coarse operator is the
+/// Galerkin product Pᵀ A P with piecewise-constant P — the sums of the fine
+/// face couplings across each coarse face and of the fine boundary terms —
+/// with the couplings along each coarsened axis and the boundary terms
+/// scaled by `coarse_scale` (½ matches re-discretisation on the coarse grid:
+/// the agglomerated operator is twice too stiff along a coarsened axis,
+/// exact along the others). The smoother is red–black Gauss–Seidel (pre:
+/// red, black; post: black, red), so the cycle is a symmetric positive
+/// definite preconditioner and its result is independent of the order
+/// inside a colour and of the thread count. The coarsest level
 /// (≤ `COARSEST` cells) is solved by a dense Cholesky factorisation.
 #[derive(Debug, Clone)]
 pub struct Multigrid {
@@ -244,41 +460,67 @@ pub struct Multigrid {
     /// Gauss–Seidel (red + black) sweeps before and after the coarse
     /// correction.
     pub sweeps: usize,
-    /// Factor applied to each Galerkin coarse operator.
+    /// Factor applied to each Galerkin coarse operator along the coarsened
+    /// axes and to its boundary terms.
     pub coarse_scale: f64,
 }
 
 const COARSEST: usize = 64;
 
-fn coarse_dims(d: [usize; 3]) -> [usize; 3] {
-    d.map(|n| n.div_ceil(2))
+/// Relative strength below which an axis is not coarsened.
+const SEMI_THRESHOLD: f64 = 0.5;
+
+fn shifted_dims(d: [usize; 3], s: [u32; 3]) -> [usize; 3] {
+    [
+        d[0].div_ceil(1 << s[0]),
+        d[1].div_ceil(1 << s[1]),
+        d[2].div_ceil(1 << s[2]),
+    ]
+}
+
+/// Which axes to coarsen after an operator: those with more than one cell
+/// whose mean coupling is at least `SEMI_THRESHOLD` of the strongest.
+fn coarsening_of(op: &Stencil) -> [u32; 3] {
+    let d = op.dims;
+    let mut strength = [0.0f64; 3];
+    for (a, c) in [&op.cx, &op.cy, &op.cz].into_iter().enumerate() {
+        if d[a] > 1 {
+            let faces = (d[a] - 1) * (op.len() / d[a]);
+            strength[a] = c.iter().sum::<f64>().abs() / faces as f64;
+        }
+    }
+    let max = strength.iter().cloned().fold(0.0, f64::max);
+    let mut s = [0u32; 3];
+    for a in 0..3 {
+        if d[a] > 1 && (strength[a] >= SEMI_THRESHOLD * max || max.is_nan() || max == 0.0) {
+            s[a] = 1;
+        }
+    }
+    s
 }
 
 impl Multigrid {
-    /// A hierarchy for operators on `dims` cells (allocates all levels).
+    /// A hierarchy for operators on `dims` cells (allocates all levels for
+    /// full 2 × 2 × 2 coarsening; [`Multigrid::setup`] re-plans the
+    /// hierarchy, allocating only when the plan changes).
     pub fn new(dims: [usize; 3]) -> Self {
-        let mut levels = Vec::new();
+        let mut levels = vec![Level::new(dims, [0; 3])];
         let mut d = dims;
         loop {
             let n = d[0] * d[1] * d[2];
-            levels.push(Level {
-                op: Stencil::zeros(d),
-                x: vec![0.0; n],
-                b: vec![0.0; n],
-                r: vec![0.0; n],
-            });
-            let c = coarse_dims(d);
-            if n <= COARSEST || c == d {
+            let s = d.map(|n| u32::from(n > 1));
+            if n <= COARSEST || s == [0; 3] {
                 break;
             }
-            d = c;
+            d = shifted_dims(d, s);
+            levels.push(Level::new(d, s));
         }
         let nc = levels.last().map_or(0, |l| l.op.len());
         Self {
             levels,
             coarse_factor: vec![0.0; nc * nc],
             coarse_ok: false,
-            sweeps: 1,
+            sweeps: 2,
             coarse_scale: 0.5,
         }
     }
@@ -288,20 +530,50 @@ impl Multigrid {
         self.levels.len()
     }
 
-    /// Build the coarse operators from the fine one (no allocation).
+    /// Cell counts of every level, finest first.
+    pub fn level_dims(&self) -> Vec<[usize; 3]> {
+        self.levels.iter().map(|l| l.op.dims).collect()
+    }
+
+    /// Build the coarse operators from the fine one (no allocation unless
+    /// the coarsening plan changed).
     pub fn setup(&mut self, fine: &Stencil) {
+        assert_eq!(fine.dims, self.levels[0].op.dims, "multigrid: dims");
         let l0 = &mut self.levels[0].op;
         l0.cx.copy_from_slice(&fine.cx);
         l0.cy.copy_from_slice(&fine.cy);
         l0.cz.copy_from_slice(&fine.cz);
         l0.diag.copy_from_slice(&fine.diag);
-        for l in 1..self.levels.len() {
-            let (head, tail) = self.levels.split_at_mut(l);
-            restrict_operator(&head[l - 1].op, &mut tail[0].op, self.coarse_scale);
+        let mut l = 0;
+        loop {
+            let op = &self.levels[l].op;
+            let s = coarsening_of(op);
+            if op.len() <= COARSEST || s == [0; 3] {
+                self.levels.truncate(l + 1);
+                break;
+            }
+            let cd = shifted_dims(op.dims, s);
+            let reuse = self
+                .levels
+                .get(l + 1)
+                .is_some_and(|c| c.shift == s && c.op.dims == cd);
+            if !reuse {
+                self.levels.truncate(l + 1);
+                self.levels.push(Level::new(cd, s));
+            }
+            let (head, tail) = self.levels.split_at_mut(l + 1);
+            restrict_operator(&head[l].op, &mut tail[0].op, s, self.coarse_scale);
+            l += 1;
+        }
+        for lv in &mut self.levels {
+            for (inv, &d) in lv.inv_diag.iter_mut().zip(&lv.op.diag) {
+                *inv = 1.0 / d;
+            }
         }
         // Dense Cholesky of the coarsest operator.
         let op = &self.levels.last().expect("at least one level").op;
         let n = op.len();
+        self.coarse_factor.resize(n * n, 0.0);
         let a = &mut self.coarse_factor;
         a.fill(0.0);
         let [nx, ny, _] = op.dims;
@@ -349,55 +621,202 @@ impl Multigrid {
         }
         {
             let lv = &mut self.levels[l];
-            lv.x.fill(0.0);
-            for _ in 0..self.sweeps {
-                lv.op.gauss_seidel_colour(&lv.b, &mut lv.x, 0);
-                lv.op.gauss_seidel_colour(&lv.b, &mut lv.x, 1);
+            for s in 0..self.sweeps {
+                if s == 0 {
+                    // The first red half sweep from x = 0 reads only zeros.
+                    first_red(lv.op.dims, &lv.b, &lv.inv_diag, &mut lv.x);
+                } else {
+                    lv.op.gauss_seidel_colour(&lv.b, &lv.inv_diag, &mut lv.x, 0);
+                }
+                lv.op.gauss_seidel_colour(&lv.b, &lv.inv_diag, &mut lv.x, 1);
             }
-            lv.op.apply(&lv.x, &mut lv.r);
-            for (r, b) in lv.r.iter_mut().zip(&lv.b) {
-                *r = b - *r;
+            if self.sweeps == 0 {
+                lv.x.fill(0.0);
             }
         }
         {
             let (head, tail) = self.levels.split_at_mut(l + 1);
-            let fine = &head[l];
+            let fine = &mut head[l];
             let coarse = &mut tail[0];
-            coarse.b.fill(0.0);
-            aggregate_sum(fine.op.dims, &fine.r, coarse.op.dims, &mut coarse.b);
+            fine.op.apply(&fine.x, &mut fine.r);
+            let (r, b) = (&mut fine.r, &fine.b);
+            for_chunks_mut(r, |off, rc| {
+                for (ri, bi) in rc.iter_mut().zip(&b[off..]) {
+                    *ri = bi - *ri;
+                }
+            });
+            aggregate_sum(
+                fine.op.dims,
+                &fine.r,
+                coarse.shift,
+                coarse.op.dims,
+                &mut coarse.b,
+            );
         }
         self.cycle(l + 1);
         {
             let (head, tail) = self.levels.split_at_mut(l + 1);
             let fine = &mut head[l];
             let coarse = &tail[0];
-            prolong_add(fine.op.dims, &mut fine.x, coarse.op.dims, &coarse.x);
+            prolong_add(
+                fine.op.dims,
+                &mut fine.x,
+                coarse.shift,
+                coarse.op.dims,
+                &coarse.x,
+            );
             for _ in 0..self.sweeps {
-                fine.op.gauss_seidel_colour(&fine.b, &mut fine.x, 1);
-                fine.op.gauss_seidel_colour(&fine.b, &mut fine.x, 0);
+                fine.op
+                    .gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 1);
+                fine.op
+                    .gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 0);
             }
         }
     }
 }
 
-fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, scale: f64) {
+/// `f(offset, a_chunk, b_chunk)` over fixed chunks of two equally long
+/// vectors, in parallel on long vectors.
+pub(crate) fn for_chunks_mut2<F>(a: &mut [f64], b: &mut [f64], f: F)
+where
+    F: Fn(usize, &mut [f64], &mut [f64]) + Sync,
+{
+    assert_eq!(a.len(), b.len());
+    if a.len() < PAR_MIN {
+        for (c, (ca, cb)) in a.chunks_mut(CHUNK).zip(b.chunks_mut(CHUNK)).enumerate() {
+            f(c * CHUNK, ca, cb);
+        }
+    } else {
+        a.par_chunks_mut(CHUNK)
+            .zip(b.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (ca, cb))| f(c * CHUNK, ca, cb));
+    }
+}
+
+/// max over `0..n` of `f(range)` evaluated on fixed chunks (max is exact, so
+/// the result does not depend on the split).
+pub(crate) fn chunked_max<F>(n: usize, f: F) -> f64
+where
+    F: Fn(std::ops::Range<usize>) -> f64 + Sync,
+{
+    let range = |c: usize| c * CHUNK..((c + 1) * CHUNK).min(n);
+    let chunks = n.div_ceil(CHUNK);
+    if n < PAR_MIN {
+        (0..chunks).map(|c| f(range(c))).fold(0.0, f64::max)
+    } else {
+        (0..chunks)
+            .into_par_iter()
+            .map(|c| f(range(c)))
+            .reduce(|| 0.0, f64::max)
+    }
+}
+
+/// x += α p, r −= α q; returns r·r (the chunked [`dot`] of the new r).
+fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f64) -> f64 {
+    let n = r.len();
+    let body = |xc: &mut [f64], rc: &mut [f64], pc: &[f64], qc: &[f64]| {
+        for (((xi, ri), pi), qi) in xc.iter_mut().zip(rc.iter_mut()).zip(pc).zip(qc) {
+            *xi += alpha * pi;
+            *ri -= alpha * qi;
+        }
+        dot_chunk(rc, rc)
+    };
+    if n < PAR_MIN {
+        let mut t = 0.0;
+        for (((xc, rc), pc), qc) in x
+            .chunks_mut(CHUNK)
+            .zip(r.chunks_mut(CHUNK))
+            .zip(p.chunks(CHUNK))
+            .zip(q.chunks(CHUNK))
+        {
+            t += body(xc, rc, pc, qc);
+        }
+        return t;
+    }
+    PARTIALS.with(|part| {
+        let mut part = part.borrow_mut();
+        part.resize(n.div_ceil(CHUNK), 0.0);
+        x.par_chunks_mut(CHUNK)
+            .zip(r.par_chunks_mut(CHUNK))
+            .zip(p.par_chunks(CHUNK))
+            .zip(q.par_chunks(CHUNK))
+            .zip(part.par_iter_mut())
+            .for_each(|((((xc, rc), pc), qc), v)| *v = body(xc, rc, pc, qc));
+        part.iter().fold(0.0, |t, v| t + v)
+    })
+}
+
+/// The red half sweep from x = 0: x = b / diag on red cells, 0 on black.
+fn first_red(dims: [usize; 3], b: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+    let [nx, ny, _] = dims;
+    let sz = nx * ny;
+    let plane = |k: usize, xp: &mut [f64]| {
+        let off = k * sz;
+        for j in 0..ny {
+            let r = nx * j;
+            let start = (j + k) % 2;
+            let xr = &mut xp[r..r + nx];
+            let br = &b[off + r..off + r + nx];
+            let ir = &inv_diag[off + r..off + r + nx];
+            for i in 0..nx {
+                xr[i] = if (i + start).is_multiple_of(2) {
+                    br[i] * ir[i]
+                } else {
+                    0.0
+                };
+            }
+        }
+    };
+    if x.len() >= PAR_MIN {
+        x.par_chunks_mut(sz)
+            .enumerate()
+            .for_each(|(k, xp)| plane(k, xp));
+    } else {
+        for (k, xp) in x.chunks_mut(sz).enumerate() {
+            plane(k, xp);
+        }
+    }
+}
+
+/// `f(offset, chunk)` over fixed chunks of `v`, in parallel on long vectors.
+pub(crate) fn for_chunks_mut<F>(v: &mut [f64], f: F)
+where
+    F: Fn(usize, &mut [f64]) + Sync,
+{
+    if v.len() < PAR_MIN {
+        for (c, ch) in v.chunks_mut(CHUNK).enumerate() {
+            f(c * CHUNK, ch);
+        }
+    } else {
+        v.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, ch)| f(c * CHUNK, ch));
+    }
+}
+
+fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, s: [u32; 3], scale: f64) {
     let [nx, ny, nz] = fine.dims;
     let cd = coarse.dims;
     coarse.cx.fill(0.0);
     coarse.cy.fill(0.0);
     coarse.cz.fill(0.0);
     coarse.diag.fill(0.0);
+    // A fine face is a coarse face when its two cells lie in different
+    // agglomerates.
+    let crosses = |i: usize, sh: u32| (i >> sh) != ((i + 1) >> sh);
     for k in 0..nz {
         for j in 0..ny {
+            let crow = cd[0] * ((j >> s[1]) + cd[1] * (k >> s[2]));
+            let frow = nx * (j + ny * k);
             for i in 0..nx {
-                let c = i + nx * (j + ny * k);
-                let (ci, cj, ck) = (i / 2, j / 2, k / 2);
-                let cc = ci + cd[0] * (cj + cd[1] * ck);
+                let c = frow + i;
+                let cc = crow + (i >> s[0]);
                 // Boundary part of the diagonal: diag minus all couplings.
                 let mut coupling = 0.0;
                 if i + 1 < nx {
                     coupling += fine.cx[c];
-                    if i.div_ceil(2) != ci {
+                    if crosses(i, s[0]) {
                         coarse.cx[cc] += fine.cx[c];
                     }
                 }
@@ -406,7 +825,7 @@ fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, scale: f64) {
                 }
                 if j + 1 < ny {
                     coupling += fine.cy[c];
-                    if j.div_ceil(2) != cj {
+                    if crosses(j, s[1]) {
                         coarse.cy[cc] += fine.cy[c];
                     }
                 }
@@ -415,7 +834,7 @@ fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, scale: f64) {
                 }
                 if k + 1 < nz {
                     coupling += fine.cz[c];
-                    if k.div_ceil(2) != ck {
+                    if crosses(k, s[2]) {
                         coarse.cz[cc] += fine.cz[c];
                     }
                 }
@@ -426,59 +845,109 @@ fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, scale: f64) {
             }
         }
     }
+    // Scale: couplings along coarsened axes and the boundary terms.
+    let axis_scale = s.map(|sh| if sh > 0 { scale } else { 1.0 });
+    for (c, f) in [&mut coarse.cx, &mut coarse.cy, &mut coarse.cz]
+        .into_iter()
+        .zip(axis_scale)
+    {
+        if f != 1.0 {
+            c.iter_mut().for_each(|v| *v *= f);
+        }
+    }
     // diag so far holds the boundary terms; add the coarse couplings.
     let [cx, cy, cz] = cd;
     for k in 0..cz {
         for j in 0..cy {
             for i in 0..cx {
                 let c = i + cx * (j + cy * k);
-                let mut s = coarse.cx[c] + coarse.cy[c] + coarse.cz[c];
+                let mut t = coarse.cx[c] + coarse.cy[c] + coarse.cz[c];
                 if i > 0 {
-                    s += coarse.cx[c - 1];
+                    t += coarse.cx[c - 1];
                 }
                 if j > 0 {
-                    s += coarse.cy[c - cx];
+                    t += coarse.cy[c - cx];
                 }
                 if k > 0 {
-                    s += coarse.cz[c - cx * cy];
+                    t += coarse.cz[c - cx * cy];
                 }
-                coarse.diag[c] += s;
-            }
-        }
-    }
-    for v in coarse
-        .cx
-        .iter_mut()
-        .chain(coarse.cy.iter_mut())
-        .chain(coarse.cz.iter_mut())
-        .chain(coarse.diag.iter_mut())
-    {
-        *v *= scale;
-    }
-}
-
-fn aggregate_sum(fd: [usize; 3], fine: &[f64], cd: [usize; 3], coarse: &mut [f64]) {
-    let [nx, ny, nz] = fd;
-    for k in 0..nz {
-        for j in 0..ny {
-            let crow = cd[0] * (j / 2 + cd[1] * (k / 2));
-            let frow = nx * (j + ny * k);
-            for i in 0..nx {
-                coarse[crow + i / 2] += fine[frow + i];
+                coarse.diag[c] = coarse.diag[c] * scale + t;
             }
         }
     }
 }
 
-fn prolong_add(fd: [usize; 3], fine: &mut [f64], cd: [usize; 3], coarse: &[f64]) {
+/// coarse = Σ over each agglomerate of `fine` (overwrites `coarse`).
+fn aggregate_sum(fd: [usize; 3], fine: &[f64], s: [u32; 3], cd: [usize; 3], coarse: &mut [f64]) {
     let [nx, ny, nz] = fd;
-    for k in 0..nz {
-        for j in 0..ny {
-            let crow = cd[0] * (j / 2 + cd[1] * (k / 2));
-            let frow = nx * (j + ny * k);
-            for i in 0..nx {
-                fine[frow + i] += coarse[crow + i / 2];
+    let csz = cd[0] * cd[1];
+    let plane = |kc: usize, cp: &mut [f64]| {
+        cp.fill(0.0);
+        let k0 = kc << s[2];
+        let k1 = ((kc + 1) << s[2]).min(nz);
+        for k in k0..k1 {
+            for j in 0..ny {
+                let crow = &mut cp[cd[0] * (j >> s[1])..][..cd[0]];
+                let frow = &fine[nx * (j + ny * k)..][..nx];
+                if s[0] == 1 {
+                    let mut pairs = frow.chunks_exact(2);
+                    for (c, f) in crow.iter_mut().zip(&mut pairs) {
+                        *c += f[0] + f[1];
+                    }
+                    if let [last] = pairs.remainder() {
+                        crow[cd[0] - 1] += last;
+                    }
+                } else {
+                    for (c, f) in crow.iter_mut().zip(frow) {
+                        *c += f;
+                    }
+                }
             }
+        }
+    };
+    if fine.len() >= PAR_MIN {
+        coarse
+            .par_chunks_mut(csz)
+            .enumerate()
+            .for_each(|(kc, cp)| plane(kc, cp));
+    } else {
+        for (kc, cp) in coarse.chunks_mut(csz).enumerate() {
+            plane(kc, cp);
+        }
+    }
+}
+
+/// fine += P coarse (piecewise constant).
+fn prolong_add(fd: [usize; 3], fine: &mut [f64], s: [u32; 3], cd: [usize; 3], coarse: &[f64]) {
+    let [nx, ny, _] = fd;
+    let sz = nx * ny;
+    let plane = |k: usize, fp: &mut [f64]| {
+        for j in 0..ny {
+            let crow = &coarse[cd[0] * ((j >> s[1]) + cd[1] * (k >> s[2]))..][..cd[0]];
+            let frow = &mut fp[nx * j..][..nx];
+            if s[0] == 1 {
+                let mut pairs = frow.chunks_exact_mut(2);
+                for (f, c) in (&mut pairs).zip(crow) {
+                    f[0] += c;
+                    f[1] += c;
+                }
+                if let [last] = pairs.into_remainder() {
+                    *last += crow[cd[0] - 1];
+                }
+            } else {
+                for (f, c) in frow.iter_mut().zip(crow) {
+                    *f += c;
+                }
+            }
+        }
+    };
+    if fine.len() >= PAR_MIN {
+        fine.par_chunks_mut(sz)
+            .enumerate()
+            .for_each(|(k, fp)| plane(k, fp));
+    } else {
+        for (k, fp) in fine.chunks_mut(sz).enumerate() {
+            plane(k, fp);
         }
     }
 }
@@ -619,6 +1088,12 @@ impl PressureSystem {
         self.mg.as_ref().map_or(0, |m| m.depth())
     }
 
+    /// The multigrid preconditioner (`None` unless `MultigridCg`), e.g. to
+    /// tune its sweeps or coarse-operator scale before [`Self::prepare`].
+    pub fn multigrid_mut(&mut self) -> Option<&mut Multigrid> {
+        self.mg.as_mut()
+    }
+
     /// Refresh the preconditioner or factorisation after `op` changed.
     /// Returns false when the operator is not positive definite.
     pub fn prepare(&mut self) -> bool {
@@ -700,9 +1175,11 @@ impl PressureSystem {
         bnorm: f64,
     ) -> SolveOutcome {
         self.op.apply(x, &mut self.r);
-        for (r, bb) in self.r.iter_mut().zip(b) {
-            *r = bb - *r;
-        }
+        for_chunks_mut(&mut self.r, |off, rc| {
+            for (ri, bi) in rc.iter_mut().zip(&b[off..]) {
+                *ri = bi - *ri;
+            }
+        });
         let r0 = dot(&self.r, &self.r).sqrt();
         let target = (control.relative_tolerance * bnorm).max(control.absolute_tolerance);
         let mut res = r0;
@@ -734,15 +1211,7 @@ impl PressureSystem {
                 break;
             }
             let alpha = rz / pq;
-            for ((xi, pi), (ri, qi)) in x
-                .iter_mut()
-                .zip(&self.p)
-                .zip(self.r.iter_mut().zip(&self.q))
-            {
-                *xi += alpha * pi;
-                *ri -= alpha * qi;
-            }
-            res = dot(&self.r, &self.r).sqrt();
+            res = update_and_norm(x, &mut self.r, &self.p, &self.q, alpha).sqrt();
             if res <= target || !res.is_finite() {
                 break;
             }
@@ -750,9 +1219,12 @@ impl PressureSystem {
             let rz_new = dot(&self.r, &self.z);
             let beta = rz_new / rz;
             rz = rz_new;
-            for (pi, zi) in self.p.iter_mut().zip(&self.z) {
-                *pi = zi + beta * *pi;
-            }
+            let z = &self.z;
+            for_chunks_mut(&mut self.p, |off, pc| {
+                for (pi, zi) in pc.iter_mut().zip(&z[off..]) {
+                    *pi = zi + beta * *pi;
+                }
+            });
         }
         SolveOutcome {
             iterations: it,
@@ -760,5 +1232,125 @@ impl PressureSystem {
             initial_residual: r0,
             converged: res.is_finite() && res <= target,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{PressureSolver, SolverControl};
+
+    /// A pinned 7-point operator with cell sizes `h` and a factor-3 jump.
+    fn operator(sys: &mut PressureSystem, h: [f64; 3]) {
+        let op = &mut sys.op;
+        let [nx, ny, nz] = op.dims;
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = i + nx * (j + ny * k);
+                    let s = if k >= nz / 2 { 3.0 } else { 1.0 };
+                    op.cx[c] = if i + 1 < nx {
+                        s * h[1] * h[2] / h[0]
+                    } else {
+                        0.0
+                    };
+                    op.cy[c] = if j + 1 < ny {
+                        s * h[0] * h[2] / h[1]
+                    } else {
+                        0.0
+                    };
+                    op.cz[c] = if k + 1 < nz {
+                        s * h[0] * h[1] / h[2]
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+        for c in 0..op.len() {
+            let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+            let mut s = op.cx[c] + op.cy[c] + op.cz[c];
+            if i > 0 {
+                s += op.cx[c - 1];
+            }
+            if j > 0 {
+                s += op.cy[c - nx];
+            }
+            if k > 0 {
+                s += op.cz[c - nx * ny];
+            }
+            op.diag[c] = s;
+        }
+        op.diag[0] *= 2.0;
+    }
+
+    fn rhs(n: usize) -> Vec<f64> {
+        let mut b: Vec<f64> = (0..n).map(|c| ((c as f64) * 0.37).sin()).collect();
+        let mean = b.iter().sum::<f64>() / n as f64;
+        b.iter_mut().for_each(|v| *v -= mean);
+        b
+    }
+
+    const CONTROL: SolverControl = SolverControl {
+        relative_tolerance: 1e-8,
+        absolute_tolerance: 0.0,
+        max_iterations: 500,
+    };
+
+    #[test]
+    fn stretched_cells_semi_coarsen_and_converge_fast() {
+        let dims = [24, 24, 14];
+        let mut sys = PressureSystem::new(dims, PressureSolver::MultigridCg).unwrap();
+        operator(&mut sys, [0.1 / 24.0, 0.1 / 24.0, 0.2 / 14.0]);
+        assert!(sys.prepare());
+        let dims_of = sys.mg.as_ref().unwrap().level_dims();
+        assert_eq!(dims_of[1], [12, 12, 14], "x-y semi-coarsening first");
+        let b = rhs(sys.op.len());
+        let mut x = vec![0.0; b.len()];
+        let out = sys.solve(&b, &mut x, &CONTROL);
+        assert!(out.converged && out.iterations <= 15, "{out:?}");
+        // Same answer as Jacobi-CG to the tolerance.
+        let mut jac = PressureSystem::new(dims, PressureSolver::JacobiCg).unwrap();
+        operator(&mut jac, [0.1 / 24.0, 0.1 / 24.0, 0.2 / 14.0]);
+        assert!(jac.prepare());
+        let mut xj = vec![0.0; b.len()];
+        let strict = SolverControl {
+            relative_tolerance: 1e-11,
+            max_iterations: 5000,
+            ..CONTROL
+        };
+        assert!(jac.solve(&b, &mut xj, &strict).converged);
+        let scale = xj.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let err = x
+            .iter()
+            .zip(&xj)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(err <= 1e-5 * scale, "err {err} scale {scale}");
+    }
+
+    #[test]
+    fn multigrid_cg_is_independent_of_the_thread_count() {
+        let dims = [40, 40, 24];
+        assert!(dims.iter().product::<usize>() >= PAR_MIN);
+        let solve = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut sys = PressureSystem::new(dims, PressureSolver::MultigridCg).unwrap();
+                operator(&mut sys, [2.5e-3; 3]);
+                assert!(sys.prepare());
+                let b = rhs(sys.op.len());
+                let mut x = vec![0.0; b.len()];
+                let out = sys.solve(&b, &mut x, &CONTROL);
+                assert!(out.converged, "{out:?}");
+                (out.iterations, x)
+            })
+        };
+        let (i1, x1) = solve(1);
+        let (i3, x3) = solve(3);
+        assert_eq!(i1, i3);
+        assert!(x1.iter().zip(&x3).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 }

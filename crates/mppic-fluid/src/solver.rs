@@ -4,7 +4,9 @@
 use faer::sparse::{SparseRowMat, SymbolicSparseRowMat};
 use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Side};
 
-use crate::pressure::{dot, PressureSystem, SolveOutcome};
+use crate::pressure::{
+    chunked_max, dot, for_chunks_mut, for_chunks_mut2, PressureSystem, SolveOutcome,
+};
 use crate::{
     Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, StepReport,
 };
@@ -42,6 +44,9 @@ struct FaceSet {
     open: Vec<f64>,
     /// Boundary pressure of pressure nodes (Pa).
     boundary_pressure: Vec<f64>,
+    /// Pressure nodes fed from a reservoir at rest (pressure inlets): fluid
+    /// entering through them brings no momentum.
+    reservoir: Vec<bool>,
     /// Fixed volume flow of fixed nodes along +axis (m³/s): A·f·(±U).
     fixed_flow: Vec<f64>,
     /// Control volume Ω_ζ (m³).
@@ -122,6 +127,7 @@ impl FaceSet {
         let mut kind = vec![NodeKind::Interior; n];
         let mut open = vec![1.0; n];
         let mut boundary_pressure = vec![0.0; n];
+        let mut reservoir = vec![false; n];
         let mut fixed_flow = vec![0.0; n];
         let mut omega = vec![vol; n];
         let mut cells = vec![[usize::MAX; 2]; n];
@@ -153,11 +159,16 @@ impl FaceSet {
                         kind[idx] = NodeKind::Fixed;
                         open[idx] = 0.0;
                     }
-                    BoundaryKind::PressureOpening { pressure }
-                    | BoundaryKind::PressureInlet { pressure } => {
+                    BoundaryKind::PressureOpening { pressure } => {
                         kind[idx] = NodeKind::Pressure;
                         open[idx] = f;
                         boundary_pressure[idx] = pressure;
+                    }
+                    BoundaryKind::PressureInlet { pressure } => {
+                        kind[idx] = NodeKind::Pressure;
+                        open[idx] = f;
+                        boundary_pressure[idx] = pressure;
+                        reservoir[idx] = true;
                     }
                     BoundaryKind::VelocityInlet {
                         superficial_velocity,
@@ -212,6 +223,7 @@ impl FaceSet {
             kind,
             open,
             boundary_pressure,
+            reservoir,
             fixed_flow,
             omega,
             cells,
@@ -800,6 +812,19 @@ impl FaceSet {
                     }
                 }
             }
+            // A pressure inlet is fed from a reservoir at rest: fluid that
+            // enters brings no momentum (upwind with zero outside velocity),
+            // so the steady inflow speed is bounded by Δp = ρ θf u² (a sudden
+            // expansion from the reservoir) instead of accelerating without
+            // bound. Pressure openings keep the zero-gradient outside
+            // velocity (a static ambient pressure).
+            if self.reservoir[idx] {
+                let outward = if ijk[a] == 0 { -1.0 } else { 1.0 };
+                let inflow = -outward * u_old[idx];
+                if inflow > 0.0 {
+                    a_p += rho * th * self.area * self.open[idx] * inflow;
+                }
+            }
             self.mat.val_mut()[diag_pos] = a_p;
             self.a_p[idx] = a_p;
             let s = a_p - a_nb_sum;
@@ -812,21 +837,25 @@ impl FaceSet {
     /// ∇p on the unknown nodes from cell pressures and boundary pressures.
     fn pressure_gradient(&mut self, p: &[f64]) {
         let inv_h = 1.0 / self.h;
-        for idx in 0..self.len() {
-            let [lo, up] = self.cells[idx];
-            self.grad[idx] = match self.kind[idx] {
-                NodeKind::Fixed => 0.0,
-                NodeKind::Interior => (p[up] - p[lo]) * inv_h,
-                NodeKind::Pressure => {
-                    let pb = self.boundary_pressure[idx];
-                    if lo == usize::MAX {
-                        (p[up] - pb) * 2.0 * inv_h
-                    } else {
-                        (pb - p[lo]) * 2.0 * inv_h
+        let (kind, cells, pbs) = (&self.kind, &self.cells, &self.boundary_pressure);
+        for_chunks_mut(&mut self.grad, |o, gc| {
+            for (t, g) in gc.iter_mut().enumerate() {
+                let idx = o + t;
+                let [lo, up] = cells[idx];
+                *g = match kind[idx] {
+                    NodeKind::Fixed => 0.0,
+                    NodeKind::Interior => (p[up] - p[lo]) * inv_h,
+                    NodeKind::Pressure => {
+                        let pb = pbs[idx];
+                        if lo == usize::MAX {
+                            (p[up] - pb) * 2.0 * inv_h
+                        } else {
+                            (pb - p[lo]) * 2.0 * inv_h
+                        }
                     }
-                }
-            };
-        }
+                };
+            }
+        });
     }
 
     /// Fixed nodes take the gradient of the first interior face along the
@@ -851,52 +880,65 @@ impl FaceSet {
     /// Right-hand side with the current pressure gradient and the deferred
     /// central-difference correction evaluated at `u`.
     fn build_rhs(&mut self, u: &[f64], blend: f64) {
-        for idx in 0..self.len() {
-            if self.kind[idx] == NodeKind::Fixed {
-                self.rhs[idx] = u[idx];
-                continue;
-            }
-            let mut r = self.base_rhs[idx] - self.c[idx] * self.grad[idx];
-            if blend > 0.0 {
-                let mut dc = 0.0;
-                let up = u[idx];
-                for pos in self.row_ptr[idx]..self.row_ptr[idx + 1] {
-                    if self.entry_dir[pos] != DIAG {
-                        dc += self.entry_flux[pos] * (u[self.col_idx[pos]] - up);
-                    }
+        let mut rhs = std::mem::take(&mut self.rhs);
+        let this = &*self;
+        for_chunks_mut(&mut rhs, |o, rc| {
+            for (t, out) in rc.iter_mut().enumerate() {
+                let idx = o + t;
+                if this.kind[idx] == NodeKind::Fixed {
+                    *out = u[idx];
+                    continue;
                 }
-                r -= 0.5 * blend * dc;
+                let mut r = this.base_rhs[idx] - this.c[idx] * this.grad[idx];
+                if blend > 0.0 {
+                    let mut dc = 0.0;
+                    let up = u[idx];
+                    for pos in this.row_ptr[idx]..this.row_ptr[idx + 1] {
+                        if this.entry_dir[pos] != DIAG {
+                            dc += this.entry_flux[pos] * (u[this.col_idx[pos]] - up);
+                        }
+                    }
+                    r -= 0.5 * blend * dc;
+                }
+                *out = r;
             }
-            self.rhs[idx] = r;
-        }
+        });
+        self.rhs = rhs;
     }
 
-    /// y = A x with the momentum matrix.
+    /// y = A x with the momentum matrix (rows in parallel on large sets;
+    /// each row is summed in its stored order).
     fn apply(&self, x: &[f64], y: &mut [f64]) {
         let vals = self.mat.val();
-        for (idx, yi) in y.iter_mut().enumerate() {
-            let mut v = 0.0;
-            for pos in self.row_ptr[idx]..self.row_ptr[idx + 1] {
-                v += vals[pos] * x[self.col_idx[pos]];
+        let (rp, ci) = (&self.row_ptr, &self.col_idx);
+        for_chunks_mut(y, |off, yc| {
+            for (t, yi) in yc.iter_mut().enumerate() {
+                let (s, e) = (rp[off + t], rp[off + t + 1]);
+                let mut v = 0.0;
+                for (a, &c) in vals[s..e].iter().zip(&ci[s..e]) {
+                    v += a * x[c];
+                }
+                *yi = v;
             }
-            *yi = v;
-        }
+        });
     }
 
     /// Scale of the momentum terms: max over unknown nodes of
     /// |b| + |c ∇p| + a_P |u| (N).
     fn momentum_scale(&self, u: &[f64]) -> f64 {
-        let mut den = 0.0f64;
-        for idx in 0..self.len() {
-            if self.kind[idx] != NodeKind::Fixed {
-                den = den.max(
-                    self.base_rhs[idx].abs()
-                        + (self.c[idx] * self.grad[idx]).abs()
-                        + (self.a_p[idx] * u[idx]).abs(),
-                );
+        chunked_max(self.len(), |r| {
+            let mut den = 0.0f64;
+            for idx in r {
+                if self.kind[idx] != NodeKind::Fixed {
+                    den = den.max(
+                        self.base_rhs[idx].abs()
+                            + (self.c[idx] * self.grad[idx]).abs()
+                            + (self.a_p[idx] * u[idx]).abs(),
+                    );
+                }
             }
-        }
-        den
+            den
+        })
     }
 
     /// BiCGSTAB with a Jacobi preconditioner on the momentum system,
@@ -905,14 +947,18 @@ impl FaceSet {
     fn solve_momentum(&mut self, u: &mut [f64], control: &crate::SolverControl) -> (usize, bool) {
         let scale = self.momentum_scale(u);
         let target = (control.relative_tolerance * scale).max(control.absolute_tolerance);
-        let n = self.len();
         let mut w = std::mem::take(&mut self.work);
         let [r, rhat, p, v, y, sv, z, t] = &mut w;
         self.apply(u, r);
-        for i in 0..n {
-            r[i] = self.rhs[i] - r[i];
-        }
-        let maxabs = |x: &[f64]| x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let rhs = &self.rhs;
+        for_chunks_mut(r, |o, rc| {
+            for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
+                *ri = bi - *ri;
+            }
+        });
+        let maxabs =
+            |x: &[f64]| chunked_max(x.len(), |r| x[r].iter().fold(0.0f64, |m, v| m.max(v.abs())));
+        let a_p = &self.a_p;
         let mut res = maxabs(r);
         let mut it = 0;
         let mut ok = res <= target;
@@ -929,36 +975,51 @@ impl FaceSet {
                 }
                 let beta = (rho_new / rho) * (alpha / omega);
                 rho = rho_new;
-                for i in 0..n {
-                    p[i] = r[i] + beta * (p[i] - omega * v[i]);
-                    y[i] = p[i] / self.a_p[i];
-                }
+                let (rr, vv) = (&*r, &*v);
+                for_chunks_mut2(p, y, |o, pc, yc| {
+                    for t in 0..pc.len() {
+                        let i = o + t;
+                        pc[t] = rr[i] + beta * (pc[t] - omega * vv[i]);
+                        yc[t] = pc[t] / a_p[i];
+                    }
+                });
                 self.apply(y, v);
                 let rv = dot(rhat, v);
                 if rv == 0.0 || !rv.is_finite() {
                     break;
                 }
                 alpha = rho / rv;
-                for i in 0..n {
-                    u[i] += alpha * y[i];
-                    sv[i] = r[i] - alpha * v[i];
-                }
+                let (rr, vv, yy) = (&*r, &*v, &*y);
+                for_chunks_mut2(u, sv, |o, uc, sc| {
+                    for t in 0..uc.len() {
+                        let i = o + t;
+                        uc[t] += alpha * yy[i];
+                        sc[t] = rr[i] - alpha * vv[i];
+                    }
+                });
                 res = maxabs(sv);
                 if res <= target {
                     r.copy_from_slice(sv);
                     ok = true;
                     break;
                 }
-                for i in 0..n {
-                    z[i] = sv[i] / self.a_p[i];
-                }
+                let ss = &*sv;
+                for_chunks_mut(z, |o, zc| {
+                    for t in 0..zc.len() {
+                        zc[t] = ss[o + t] / a_p[o + t];
+                    }
+                });
                 self.apply(z, t);
                 let tt = dot(t, t);
                 omega = if tt > 0.0 { dot(t, sv) / tt } else { 0.0 };
-                for i in 0..n {
-                    u[i] += omega * z[i];
-                    r[i] = sv[i] - omega * t[i];
-                }
+                let (ss, zz, tt) = (&*sv, &*z, &*t);
+                for_chunks_mut2(u, r, |o, uc, rc| {
+                    for q in 0..uc.len() {
+                        let i = o + q;
+                        uc[q] += omega * zz[i];
+                        rc[q] = ss[i] - omega * tt[i];
+                    }
+                });
                 res = maxabs(r);
                 if res <= target {
                     ok = true;
@@ -976,33 +1037,40 @@ impl FaceSet {
     /// u ← u − d ∇p′ on the unknown nodes (p′ = 0 on pressure boundaries).
     fn correct(&self, u: &mut [f64], p_corr: &[f64]) {
         let inv_h = 1.0 / self.h;
-        for idx in 0..self.len() {
-            let [lo, up] = self.cells[idx];
-            let g = match self.kind[idx] {
-                NodeKind::Fixed => continue,
-                NodeKind::Interior => (p_corr[up] - p_corr[lo]) * inv_h,
-                NodeKind::Pressure => {
-                    if lo == usize::MAX {
-                        p_corr[up] * 2.0 * inv_h
-                    } else {
-                        -p_corr[lo] * 2.0 * inv_h
+        for_chunks_mut(u, |o, uc| {
+            for (t, ui) in uc.iter_mut().enumerate() {
+                let idx = o + t;
+                let [lo, up] = self.cells[idx];
+                let g = match self.kind[idx] {
+                    NodeKind::Fixed => continue,
+                    NodeKind::Interior => (p_corr[up] - p_corr[lo]) * inv_h,
+                    NodeKind::Pressure => {
+                        if lo == usize::MAX {
+                            p_corr[up] * 2.0 * inv_h
+                        } else {
+                            -p_corr[lo] * 2.0 * inv_h
+                        }
                     }
-                }
-            };
-            u[idx] -= self.d[idx] * g;
-        }
+                };
+                *ui -= self.d[idx] * g;
+            }
+        });
     }
 
     /// (max |r|, scale) of the momentum residual at `u`.
     fn residual(&mut self, u: &[f64]) -> (f64, f64) {
         let mut w = std::mem::take(&mut self.work);
         self.apply(u, &mut w[0]);
-        let mut num = 0.0f64;
-        for idx in 0..self.len() {
-            if self.kind[idx] != NodeKind::Fixed {
-                num = num.max((self.rhs[idx] - w[0][idx]).abs());
+        let au = &w[0];
+        let num = chunked_max(self.len(), |r| {
+            let mut m = 0.0f64;
+            for idx in r {
+                if self.kind[idx] != NodeKind::Fixed {
+                    m = m.max((self.rhs[idx] - au[idx]).abs());
+                }
             }
-        }
+            m
+        });
         self.work = w;
         (num, self.momentum_scale(u))
     }

@@ -698,3 +698,37 @@ fn bad_input_is_an_error_not_a_panic() {
     )
     .is_err());
 }
+
+/// A channel fed by a pressure inlet (a reservoir at rest) and open at the
+/// far end: the fluid entering brings no momentum, so the steady speed is
+/// that of a sudden expansion from the reservoir, Δp = ρ u², and never runs
+/// away (regression: without the reservoir term the inviscid inflow through
+/// problem D's blow tube reached 1700 m/s).
+#[test]
+fn pressure_inlet_speed_is_bounded_by_the_reservoir() {
+    let grid = Grid::from_extent([8, 1, 1], [0.08, 0.01, 0.01], [0.0; 3]).unwrap();
+    let inlet = Patch {
+        name: "inlet".into(),
+        side: Side::XMin,
+        region: PatchRegion::Whole,
+        kind: BoundaryKind::PressureInlet { pressure: 100.0 },
+    };
+    let boundary = BoundaryLayout::new(&grid, vec![inlet, opening(Side::XMax, 0.0)]).unwrap();
+    let rho = 1.0;
+    let mut fluid = FluidSolver::new(
+        &grid,
+        &boundary,
+        FluidProperties { density: rho },
+        settings(PressureSolver::MultigridCg),
+    )
+    .unwrap();
+    let mut state = FluidState::at_rest(&grid);
+    let coupling = Coupling::zeros(&grid);
+    for _ in 0..4000 {
+        fluid.step(&mut state, &coupling, [0.0; 3], 1e-3).unwrap();
+    }
+    let expected = (100.0f64 / rho).sqrt();
+    for v in state.velocity.x.as_slice() {
+        assert!((v - expected).abs() < 1e-3 * expected, "{v} vs {expected}");
+    }
+}

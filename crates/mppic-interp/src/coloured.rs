@@ -75,7 +75,22 @@ impl<const N: usize> LayerSink<'_, N> {
         unsafe { *t.ptr.add(index) += value }
     }
 
+    /// Whether z-node layers `z_lo..=z_hi` lie in the layer window of
+    /// `target` (`k − 1 ..= k + 1`) and inside the target.
+    #[inline]
+    fn stencil_in_window(&self, target: usize, z_lo: u32, z_hi: u32) -> bool {
+        let t = self.targets[target];
+        let w = &self.window[target];
+        let first = z_lo as usize * t.layer_stride;
+        let last = (z_hi as usize + 1) * t.layer_stride;
+        first >= w.start && last <= w.end && last <= t.len
+    }
+
     /// Add `value · S_ζ` to the support of the parcel in `set` (Eq. 17/47).
+    ///
+    /// # Panics
+    /// When the parcel's stencil leaves the layer's window (the parcel was
+    /// handed to the wrong layer). The check is made once per parcel.
     #[inline]
     pub fn scatter(
         &mut self,
@@ -85,11 +100,21 @@ impl<const N: usize> LayerSink<'_, N> {
         st: &ParcelStencil,
         value: f64,
     ) {
-        for_each_node(interp, set, st, |n, w| self.add(target, n, w * value));
+        let z = st.axes(set)[2];
+        assert!(
+            self.stencil_in_window(target, z.lo, z.hi),
+            "scatter outside the layer window: parcels are not grouped by cell layer"
+        );
+        let ptr = self.targets[target].ptr;
+        // SAFETY: every node of the stencil lies in this layer's window
+        // (checked above) and inside the target; no other thread writes the
+        // window while this colour runs (see `RawTarget`).
+        for_each_node(interp, set, st, |n, w| unsafe { *ptr.add(n) += w * value });
     }
 
     /// Add `value · W_ζ` to the flux nodes of the parcel (see
-    /// [`crate::scatter_flux`]).
+    /// [`crate::scatter_flux`]). Checked once per parcel like
+    /// [`LayerSink::scatter`].
     #[inline]
     pub fn scatter_flux(
         &mut self,
@@ -100,9 +125,20 @@ impl<const N: usize> LayerSink<'_, N> {
         weights: &FluxWeights,
         value: f64,
     ) {
+        let (z_lo, z_hi) = if axis == Axis::Z {
+            (st.nearest_face[2], st.nearest_face[2])
+        } else {
+            (st.centre[2].lo, st.centre[2].hi)
+        };
+        assert!(
+            self.stencil_in_window(target, z_lo, z_hi),
+            "scatter outside the layer window: parcels are not grouped by cell layer"
+        );
+        let ptr = self.targets[target].ptr;
         let w = weights.of(axis);
-        for_each_flux_node(interp, axis, st, |n, hat| {
-            self.add(target, n, w[n] * hat * value)
+        // SAFETY: as in `scatter`.
+        for_each_flux_node(interp, axis, st, |n, hat| unsafe {
+            *ptr.add(n) += w[n] * hat * value
         });
     }
 }

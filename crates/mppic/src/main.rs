@@ -2,8 +2,10 @@
 //!
 //! - `mppic run case.ron [--out DIR] [--threads N] [--end T]`
 //! - `mppic check case.ron`
+//! - `mppic export run.mcap --vtk DIR`
 //!
-//! Exit codes: 0 success, 2 bad input, 1 a run that stopped on a diagnostic.
+//! Exit codes: 0 success, 2 bad input, 1 a run that stopped on a diagnostic,
+//! 130 an interrupted run.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -48,32 +50,83 @@ enum Command {
         /// The case file (RON).
         case: PathBuf,
     },
+    /// Convert a recording to VTK files that ParaView opens.
+    Export {
+        /// The recording (`.mcap`, as `mppic run` writes it).
+        recording: PathBuf,
+        /// Write VTK XML files to this folder: a `.vtr` rectilinear grid of
+        /// the cell fields and a `.vtp` of the parcels per frame, and
+        /// `fields.pvd` / `parcels.pvd` collections over time.
+        #[arg(long, value_name = "DIR")]
+        vtk: PathBuf,
+    },
 }
 
 fn load(path: &Path) -> Result<(CaseFile, String), ExitCode> {
-    let (case, text) = CaseFile::read(path).map_err(|e| {
+    CaseFile::load(path).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(2)
-    })?;
-    case.validate(&text, path).map_err(|e| {
-        eprintln!("error: {e}");
-        ExitCode::from(2)
-    })?;
-    Ok((case, text))
+    })
+}
+
+/// `mppic export`: read the recording (a cut-off one up to its last complete
+/// record) and write the VTK files.
+fn export(recording: &Path, dir: &Path) -> ExitCode {
+    let reader = match mppic_record::Reader::open(recording) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!(
+                "error: {}: cannot read the recording: {e}",
+                recording.display()
+            );
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(t) = reader.truncation() {
+        eprintln!(
+            "warning: {} is cut off after {} of {} bytes ({}); exporting what it holds",
+            recording.display(),
+            t.valid_bytes,
+            t.file_bytes,
+            t.reason
+        );
+    }
+    match mppic_record::export_vtk(&reader, dir) {
+        Ok(x) => {
+            println!(
+                "{} frames from {} to {}: {} and {}",
+                x.field_files.len(),
+                recording.display(),
+                dir.display(),
+                x.fields_pvd.display(),
+                x.parcels_pvd.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!(
+                "error: exporting {} to {}: {e}",
+                recording.display(),
+                dir.display()
+            );
+            ExitCode::from(2)
+        }
+    }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Check { case } => {
-            let (case, _) = match load(&case) {
+        Command::Export { recording, vtk } => export(&recording, &vtk),
+        Command::Check { case: path } => {
+            let (case, _) = match load(&path) {
                 Ok(c) => c,
                 Err(code) => return code,
             };
             let sim = match mppic_core::Simulation::new(case) {
                 Ok(s) => s,
                 Err(e) => {
-                    eprintln!("error: {e}");
+                    eprintln!("error: {}: {e}", path.display());
                     return ExitCode::from(2);
                 }
             };

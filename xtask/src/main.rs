@@ -71,10 +71,18 @@ fn main() -> ExitCode {
                         .iter()
                         .map(|(n, t)| format!("{n} {:.1}ms", t * 1e3))
                         .collect();
+                    let v = &sim.parcels().velocity;
+                    let rms = (v.iter().map(|u| u.length_squared()).sum::<f64>()
+                        / v.len().max(1) as f64)
+                        .sqrt();
+                    let pp =
+                        metrics::plane_average(sim.fluid().pressure.as_slice(), g.cells(), axis);
                     println!(
-                        "t={:.4} max={:.4} [{}]  ({})",
+                        "t={:.4} max={:.4} rms_u={rms:.2e} p_first={:.1} p_last={:.1} [{}]  ({})",
                         d.time,
                         d.max_volume_fraction,
+                        pp[0],
+                        pp[pp.len() - 1],
                         s.join(" "),
                         st.join(", ")
                     );

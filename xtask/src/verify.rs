@@ -124,6 +124,12 @@ pub fn problem_a(size: Size) -> Vec<Row> {
         Size::Full => vec![1.0, 2.0, 3.0, 4.0],
         Size::Quick => {
             case.initial[0].parcels = 13_000;
+            if let mppic_particles::placement::PlacementPattern::LatticeOf { per_cell } =
+                &mut case.initial[0].placement
+            {
+                // A quarter of the sheets: 21 × 625 = 13,125 parcels.
+                *per_cell = [21, 1, 1];
+            }
             vec![1.0, 2.0]
         }
     };

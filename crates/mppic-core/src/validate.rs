@@ -332,7 +332,20 @@ impl CaseFile {
                     ),
                 });
             }
-            if r.placement == PlacementPattern::Lattice {
+            if let PlacementPattern::LatticeOf { per_cell } = r.placement {
+                if per_cell.iter().any(|&m| m == 0 || m > 10_000)
+                    || per_cell.iter().product::<usize>() > 1_000_000
+                {
+                    return Err(Problem {
+                        path: p("placement"),
+                        message: format!("per_cell sites must each be in [1, 10000] (at most 1e6 per cell), got {per_cell:?}"),
+                    });
+                }
+            }
+            if matches!(
+                r.placement,
+                PlacementPattern::Lattice | PlacementPattern::LatticeOf { .. }
+            ) {
                 for a in 0..3 {
                     let h = d.size[a] / d.cells[a] as f64;
                     let s0 = (r.min[a] - lo[a]) / h;

@@ -52,8 +52,17 @@ pub enum PlacementPattern {
     },
     /// The same regular lattice in every cell of a cell-aligned region;
     /// radii (for a size distribution) are drawn once per lattice site with
-    /// seed 0 and repeated in every cell.
+    /// seed 0 and repeated in every cell. The sites per cell are chosen
+    /// for about `parcel_count / cells` parcels, as isotropic as possible.
     Lattice,
+    /// The same regular lattice with `per_cell` sites along x, y, z in every
+    /// cell (the parcel count follows and `parcel_count` is ignored): for
+    /// problem A, many sheets along gravity and one site per cell across it
+    /// keep the mapped θp exactly one-dimensional and resolve the fan.
+    LatticeOf {
+        /// Sites per cell along x, y, z (each ≥ 1).
+        per_cell: [usize; 3],
+    },
 }
 
 fn zero3() -> [f64; 3] {
@@ -165,7 +174,7 @@ pub fn place(
                 parcels.push(DVec3::from_array(x), velocity, r, 0.0, placement.species);
             }
         }
-        PlacementPattern::Lattice => {
+        PlacementPattern::Lattice | PlacementPattern::LatticeOf { .. } => {
             let mut first = [0usize; 3];
             let mut cells = [0usize; 3];
             for axis in Axis::ALL {
@@ -186,7 +195,10 @@ pub fn place(
             }
             let cell_count: usize = cells.iter().product();
             let ideal = placement.parcel_count as f64 / cell_count as f64;
-            let m = lattice_for(ideal, grid.spacing());
+            let m = match placement.pattern {
+                PlacementPattern::LatticeOf { per_cell } => per_cell.map(|m| m.max(1)),
+                _ => lattice_for(ideal, grid.spacing()),
+            };
             let per_cell = m.iter().product::<usize>();
             lattice = Some(m);
             let mut rng = ChaCha8Rng::seed_from_u64(0);

@@ -195,6 +195,10 @@ pub struct Simulation {
     fluid: FluidSolver,
     fluid_state: FluidState,
     coupling: Coupling,
+    /// Interleaved hat sums per face set (scratch of `map_coupling`).
+    hat_sums: [Vec<f64>; 3],
+    /// Interleaved flux sums per face set (scratch of `map_coupling`).
+    flux_sums: [Vec<f64>; 3],
     theta_p: CellField,
     drag: Vec<f64>,
     outcome: Vec<MoveOutcome>,
@@ -327,6 +331,8 @@ impl Simulation {
             gravity: DVec3::from_array(case.gravity),
             fluid_state: FluidState::at_rest(&grid),
             coupling: Coupling::zeros(&grid),
+            hat_sums: Default::default(),
+            flux_sums: Default::default(),
             theta_p: CellField::zeros(&grid),
             layer_offsets: vec![0; grid.n(Axis::Z) + 1],
             drag: Vec::new(),
@@ -491,8 +497,12 @@ impl Simulation {
     }
 
     /// Step 2: the face-node sums of Eqs. (47)–(48) (see docs/interfaces.md).
+    ///
+    /// The four hat sums (B, G, Σ, P) and the three flux sums of a node are
+    /// accumulated interleaved, one cache line per node, then copied into the
+    /// fluid's fields; the order of the additions, and so every bit of the
+    /// sums, is that of seven separate scatters.
     fn map_coupling(&mut self) {
-        self.coupling.clear();
         let dt = self.dt;
         let g = self.gravity.to_array();
         let interp = &self.interp;
@@ -500,12 +510,24 @@ impl Simulation {
         let parcels = &self.parcels;
         let species = &self.species;
         let drag = &self.drag;
-        let Coupling { x, y, z } = &mut self.coupling;
-        let [x0, x1, x2, x3, x4, x5, x6] = coupling_targets(x, interp, Axis::X);
-        let [y0, y1, y2, y3, y4, y5, y6] = coupling_targets(y, interp, Axis::Y);
-        let [z0, z1, z2, z3, z4, z5, z6] = coupling_targets(z, interp, Axis::Z);
+        for axis in Axis::ALL {
+            let nodes: usize = interp.dims(OperatorSet::Face(axis)).iter().product();
+            let a = axis.index();
+            self.hat_sums[a].clear();
+            self.hat_sums[a].resize(HAT_SUMS * nodes, 0.0);
+            self.flux_sums[a].clear();
+            self.flux_sums[a].resize(FLUX_SUMS * nodes, 0.0);
+        }
+        let [hx, hy, hz] = &mut self.hat_sums;
+        let [fx, fy, fz] = &mut self.flux_sums;
+        let set = |a: Axis| OperatorSet::Face(a);
         let targets = [
-            x0, x1, x2, x3, x4, x5, x6, y0, y1, y2, y3, y4, y5, y6, z0, z1, z2, z3, z4, z5, z6,
+            Target::interleaved(hx, interp, set(Axis::X), HAT_SUMS),
+            Target::interleaved(hy, interp, set(Axis::Y), HAT_SUMS),
+            Target::interleaved(hz, interp, set(Axis::Z), HAT_SUMS),
+            Target::interleaved(fx, interp, set(Axis::X), FLUX_SUMS),
+            Target::interleaved(fy, interp, set(Axis::Y), FLUX_SUMS),
+            Target::interleaved(fz, interp, set(Axis::Z), FLUX_SUMS),
         ];
         ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
             for n in range {
@@ -516,29 +538,41 @@ impl Simulation {
                 let ddt = (d * dt).min(1e300);
                 let w_old = 1.0 / (1.0 + ddt);
                 let u = parcels.velocity[n].to_array();
+                let mass = rho * volume;
                 for axis in Axis::ALL {
                     let a = axis.index();
-                    let base = 7 * a;
-                    let set = OperatorSet::Face(axis);
                     let explicit = (u[a] + dt * g[a]) * w_old;
-                    let mass = rho * volume;
-                    sink.scatter(base, interp, set, &st, mass * d * w_old);
-                    sink.scatter(base + 1, interp, set, &st, volume * w_old);
-                    sink.scatter(base + 2, interp, set, &st, mass * d * explicit);
-                    sink.scatter(base + 3, interp, set, &st, volume);
-                    sink.scatter_flux(base + 4, interp, axis, &st, weights, volume * ddt * w_old);
-                    sink.scatter_flux(
-                        base + 5,
+                    sink.scatter_many(
+                        a,
+                        interp,
+                        OperatorSet::Face(axis),
+                        &st,
+                        [
+                            mass * d * w_old,
+                            volume * w_old,
+                            mass * d * explicit,
+                            volume,
+                        ],
+                    );
+                    sink.scatter_flux_many(
+                        3 + a,
                         interp,
                         axis,
                         &st,
                         weights,
-                        volume * dt * w_old / rho,
+                        [
+                            volume * ddt * w_old,
+                            volume * dt * w_old / rho,
+                            volume * explicit,
+                        ],
                     );
-                    sink.scatter_flux(base + 6, interp, axis, &st, weights, volume * explicit);
                 }
             }
         });
+        let Coupling { x, y, z } = &mut self.coupling;
+        deinterleave(x, &self.hat_sums[0], &self.flux_sums[0]);
+        deinterleave(y, &self.hat_sums[1], &self.flux_sums[1]);
+        deinterleave(z, &self.hat_sums[2], &self.flux_sums[2]);
     }
 
     /// The local mass-averaged old-time parcel velocity on the face nodes,
@@ -892,12 +926,13 @@ pub fn gather_faces(
     )
 }
 
-fn coupling_targets<'a, L: Location>(
-    c: &'a mut FaceCoupling<L>,
-    interp: &Interpolator,
-    axis: Axis,
-) -> [Target<'a>; 7] {
-    let set = OperatorSet::Face(axis);
+/// Hat sums per face node: B, G, Σ, P (docs/interfaces.md).
+const HAT_SUMS: usize = 4;
+/// Flux sums per face node: drag, pressure and explicit responses.
+const FLUX_SUMS: usize = 3;
+
+/// Copy interleaved face-node sums into the fluid's per-quantity fields.
+fn deinterleave<L: Location>(c: &mut FaceCoupling<L>, hat: &[f64], flux: &[f64]) {
     let FaceCoupling {
         drag,
         pressure_volume,
@@ -907,13 +942,15 @@ fn coupling_targets<'a, L: Location>(
         flux_pressure,
         flux_explicit,
     } = c;
-    [
-        Target::new(drag.as_mut_slice(), interp, set),
-        Target::new(pressure_volume.as_mut_slice(), interp, set),
-        Target::new(source.as_mut_slice(), interp, set),
-        Target::new(particle_volume.as_mut_slice(), interp, set),
-        Target::new(flux_drag.as_mut_slice(), interp, set),
-        Target::new(flux_pressure.as_mut_slice(), interp, set),
-        Target::new(flux_explicit.as_mut_slice(), interp, set),
-    ]
+    for (n, h) in hat.chunks_exact(HAT_SUMS).enumerate() {
+        drag[n] = h[0];
+        pressure_volume[n] = h[1];
+        source[n] = h[2];
+        particle_volume[n] = h[3];
+    }
+    for (n, f) in flux.chunks_exact(FLUX_SUMS).enumerate() {
+        flux_drag[n] = f[0];
+        flux_pressure[n] = f[1];
+        flux_explicit[n] = f[2];
+    }
 }

@@ -61,6 +61,62 @@ impl AxisMap {
         s.max(0.0).min(self.cells as f64)
     }
 
+    /// Every directional quantity of one position at once (the position is
+    /// converted to cell units once): `(centre, face, nearest_face, cell)`.
+    #[inline]
+    pub fn all(&self, x: f64) -> (AxisStencil, AxisStencil, u32, u32) {
+        let u = self.unit(x);
+        let n = self.cells;
+        let cell = (u as u32).min(n - 1);
+        let face = AxisStencil {
+            lo: cell,
+            hi: cell + 1,
+            w_lo: 1.0 - (u - cell as f64).clamp(0.0, 1.0),
+            w_hi: (u - cell as f64).clamp(0.0, 1.0),
+        };
+        let nearest = ((u + 0.5) as u32).min(n);
+        (self.centre_of_unit(u), face, nearest, cell)
+    }
+
+    /// The centre operator for a position already in cell units.
+    #[inline]
+    fn centre_of_unit(&self, u: f64) -> AxisStencil {
+        let n = self.cells;
+        if n == 1 {
+            return AxisStencil {
+                lo: 0,
+                hi: 0,
+                w_lo: 1.0,
+                w_hi: 0.0,
+            };
+        }
+        let s = u - 0.5;
+        if s <= 0.0 {
+            return AxisStencil {
+                lo: 0,
+                hi: 1,
+                w_lo: 1.0,
+                w_hi: 0.0,
+            };
+        }
+        if s >= (n - 1) as f64 {
+            return AxisStencil {
+                lo: n - 2,
+                hi: n - 1,
+                w_lo: 0.0,
+                w_hi: 1.0,
+            };
+        }
+        let lo = s as u32;
+        let frac = s - lo as f64;
+        AxisStencil {
+            lo,
+            hi: lo + 1,
+            w_lo: 1.0 - frac,
+            w_hi: frac,
+        }
+    }
+
     /// Cell index containing `x` (the upper boundary belongs to the last cell).
     #[inline]
     pub fn cell(&self, x: f64) -> u32 {
@@ -71,41 +127,7 @@ impl AxisMap {
     /// centres, clamped flat in the half cells next to the boundaries.
     #[inline]
     pub fn centre(&self, x: f64) -> AxisStencil {
-        let n = self.cells;
-        if n == 1 {
-            return AxisStencil {
-                lo: 0,
-                hi: 0,
-                w_lo: 1.0,
-                w_hi: 0.0,
-            };
-        }
-        let s = self.unit(x) - 0.5;
-        if s <= 0.0 {
-            return AxisStencil {
-                lo: 0,
-                hi: 1,
-                w_lo: 1.0,
-                w_hi: 0.0,
-            };
-        }
-        let last = (n - 1) as f64;
-        if s >= last {
-            return AxisStencil {
-                lo: n - 2,
-                hi: n - 1,
-                w_lo: 0.0,
-                w_hi: 1.0,
-            };
-        }
-        let lo = s as u32; // s in (0, n−1): floor
-        let frac = s - lo as f64;
-        AxisStencil {
-            lo,
-            hi: lo + 1,
-            w_lo: 1.0 - frac,
-            w_hi: frac,
-        }
+        self.centre_of_unit(self.unit(x))
     }
 
     /// The face-node operator at `x`: a hat between the bracketing faces.
@@ -185,6 +207,21 @@ mod tests {
         assert_eq!(a.nearest_face(1.0), 0);
         assert_eq!(a.nearest_face(1.3), 1);
         assert_eq!(a.nearest_face(2.5), 3);
+    }
+
+    #[test]
+    fn all_at_once_agrees_with_each_operator() {
+        for n in [1usize, 2, 5] {
+            let a = AxisMap::new(-0.3, 0.1, n);
+            for i in -20..=(n as i32 * 40 + 20) {
+                let x = -0.3 + i as f64 * 0.0025;
+                let (c, f, near, cell) = a.all(x);
+                assert_eq!(c, a.centre(x));
+                assert_eq!(f, a.face(x));
+                assert_eq!(near, a.nearest_face(x));
+                assert_eq!(cell, a.cell(x));
+            }
+        }
     }
 
     #[test]

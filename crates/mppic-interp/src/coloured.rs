@@ -36,6 +36,29 @@ impl<'a> Target<'a> {
     }
 }
 
+impl<'a> Target<'a> {
+    /// An interleaved target for `set`: `width` values per node, node `n`'s
+    /// value `q` at `n · width + q` (one cache line per node for the
+    /// face-node sums of the coupling).
+    pub fn interleaved(
+        values: &'a mut [f64],
+        interp: &Interpolator,
+        set: OperatorSet,
+        width: usize,
+    ) -> Self {
+        let d = interp.dims(set);
+        assert_eq!(
+            values.len(),
+            width * d[0] * d[1] * d[2],
+            "interleaved target has the wrong length for {set:?}"
+        );
+        Self {
+            values,
+            layer_stride: width * d[0] * d[1],
+        }
+    }
+}
+
 #[derive(Clone, Copy)]
 struct RawTarget {
     ptr: *mut f64,
@@ -110,6 +133,67 @@ impl<const N: usize> LayerSink<'_, N> {
         // (checked above) and inside the target; no other thread writes the
         // window while this colour runs (see `RawTarget`).
         for_each_node(interp, set, st, |n, w| unsafe { *ptr.add(n) += w * value });
+    }
+
+    /// Add `values[q] · S_ζ` to value `q` of every node of the parcel's
+    /// support in `set`, on an interleaved target of width `W`
+    /// ([`Target::interleaved`]).
+    #[inline]
+    pub fn scatter_many<const W: usize>(
+        &mut self,
+        target: usize,
+        interp: &Interpolator,
+        set: OperatorSet,
+        st: &ParcelStencil,
+        values: [f64; W],
+    ) {
+        let z = st.axes(set)[2];
+        assert!(
+            self.stencil_in_window(target, z.lo, z.hi),
+            "scatter outside the layer window: parcels are not grouped by cell layer"
+        );
+        let ptr = self.targets[target].ptr;
+        // SAFETY: as in `scatter`; the interleaved layer stride covers the
+        // W values of every node of the window.
+        for_each_node(interp, set, st, |n, w| {
+            let base = n * W;
+            for (q, v) in values.iter().enumerate() {
+                unsafe { *ptr.add(base + q) += w * v }
+            }
+        });
+    }
+
+    /// Add `values[q] · W_ζ` (top hat times the boundary multiplier) to value
+    /// `q` of the parcel's flux nodes on an interleaved target of width `W`.
+    #[inline]
+    pub fn scatter_flux_many<const W: usize>(
+        &mut self,
+        target: usize,
+        interp: &Interpolator,
+        axis: Axis,
+        st: &ParcelStencil,
+        weights: &FluxWeights,
+        values: [f64; W],
+    ) {
+        let (z_lo, z_hi) = if axis == Axis::Z {
+            (st.nearest_face[2], st.nearest_face[2])
+        } else {
+            (st.centre[2].lo, st.centre[2].hi)
+        };
+        assert!(
+            self.stencil_in_window(target, z_lo, z_hi),
+            "scatter outside the layer window: parcels are not grouped by cell layer"
+        );
+        let ptr = self.targets[target].ptr;
+        let w = weights.of(axis);
+        // SAFETY: as in `scatter_many`.
+        for_each_flux_node(interp, axis, st, |n, hat| {
+            let base = n * W;
+            let f = w[n] * hat;
+            for (q, v) in values.iter().enumerate() {
+                unsafe { *ptr.add(base + q) += f * v }
+            }
+        });
     }
 
     /// Add `value · W_ζ` to the flux nodes of the parcel (see

@@ -108,16 +108,14 @@ impl Interpolator {
     #[inline]
     pub fn stencil(&self, position: DVec3) -> ParcelStencil {
         let p = position.to_array();
-        let [ax, ay, az] = &self.axes;
+        let (cx, fx, nx, kx) = self.axes[0].all(p[0]);
+        let (cy, fy, ny, ky) = self.axes[1].all(p[1]);
+        let (cz, fz, nz, kz) = self.axes[2].all(p[2]);
         ParcelStencil {
-            centre: [ax.centre(p[0]), ay.centre(p[1]), az.centre(p[2])],
-            face: [ax.face(p[0]), ay.face(p[1]), az.face(p[2])],
-            nearest_face: [
-                ax.nearest_face(p[0]),
-                ay.nearest_face(p[1]),
-                az.nearest_face(p[2]),
-            ],
-            cell: [ax.cell(p[0]), ay.cell(p[1]), az.cell(p[2])],
+            centre: [cx, cy, cz],
+            face: [fx, fy, fz],
+            nearest_face: [nx, ny, nz],
+            cell: [kx, ky, kz],
         }
     }
 

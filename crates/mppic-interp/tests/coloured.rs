@@ -115,3 +115,60 @@ fn parcels_in_the_wrong_layer_are_caught() {
         },
     );
 }
+
+#[test]
+fn interleaved_scatter_matches_separate_targets() {
+    let grid = Grid::new([5, 4, 7], [0.1, 0.2, 0.1], [0.0; 3]).unwrap();
+    let interp = Interpolator::new(&grid);
+    let layout = mppic_grid::BoundaryLayout::walls(&grid);
+    let weights = mppic_interp::FluxWeights::new(&grid, &layout);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let ext = grid.extent();
+    let mut pos: Vec<DVec3> = (0..3000)
+        .map(|_| {
+            DVec3::new(
+                rng.random::<f64>() * ext[0],
+                rng.random::<f64>() * ext[1],
+                rng.random::<f64>() * ext[2],
+            )
+        })
+        .collect();
+    pos.sort_by_key(|p| interp.cell_index(*p));
+    let mut offsets = vec![0usize; grid.n(Axis::Z) + 1];
+    for p in &pos {
+        offsets[interp.stencil(*p).cell[2] as usize + 1] += 1;
+    }
+    for k in 0..grid.n(Axis::Z) {
+        offsets[k + 1] += offsets[k];
+    }
+    let set = OperatorSet::Face(Axis::Y);
+    let len: usize = interp.dims(set).iter().product();
+    let (mut a, mut b, mut flux) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
+    let (mut ab, mut fl) = (vec![0.0; 2 * len], vec![0.0; len]);
+    ColouredScatter::run(
+        &offsets,
+        [
+            Target::new(&mut a, &interp, set),
+            Target::new(&mut b, &interp, set),
+            Target::new(&mut flux, &interp, set),
+            Target::interleaved(&mut ab, &interp, set, 2),
+            Target::interleaved(&mut fl, &interp, set, 1),
+        ],
+        |_, range, sink| {
+            for n in range {
+                let st = interp.stencil(pos[n]);
+                let (x, y) = (1.0 + n as f64, 0.5 / (1.0 + n as f64));
+                sink.scatter(0, &interp, set, &st, x);
+                sink.scatter(1, &interp, set, &st, y);
+                sink.scatter_flux(2, &interp, Axis::Y, &st, &weights, x);
+                sink.scatter_many(3, &interp, set, &st, [x, y]);
+                sink.scatter_flux_many(4, &interp, Axis::Y, &st, &weights, [x]);
+            }
+        },
+    );
+    for n in 0..len {
+        assert_eq!(a[n].to_bits(), ab[2 * n].to_bits());
+        assert_eq!(b[n].to_bits(), ab[2 * n + 1].to_bits());
+        assert_eq!(flux[n].to_bits(), fl[n].to_bits());
+    }
+}

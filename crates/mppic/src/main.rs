@@ -114,6 +114,32 @@ fn export(recording: &Path, dir: &Path) -> ExitCode {
     }
 }
 
+/// Bytes the step loop holds per parcel and per cell, from the arrays it
+/// keeps: the parcel arrays twice (the sort's scratch), the drag coefficient
+/// and move outcome per parcel; per cell the fluid state, the 21 face-node
+/// sums, θp, the pressure system and its multigrid (about 1.3× the fine
+/// level), the stress fields when a model is set. An estimate, not a
+/// measurement: `cargo xtask bench` reports the peak from the OS.
+fn memory_per_item(sim: &mppic_core::Simulation) -> (usize, usize) {
+    // position, velocity (2 × 24), radius, count (2 × 8), species (2).
+    let parcel_arrays = 24 + 24 + 8 + 8 + 2;
+    let per_parcel = 2 * parcel_arrays + 8 + 16 + 4;
+    // Face fields are counted once per cell per face set.
+    let fluid = 3 * 3 * 8 + 8; // velocity, pressure gradient, old velocity; pressure
+    let coupling = 21 * 8;
+    let pressure = 8 * 8 + 6 * 8; // operator, vectors, multigrid share
+    let momentum = 3 * (7 * 8 + 7 * 8 + 6 * 8); // CSR values, indices, scratch
+    let stress = if sim.case().stress.is_some() {
+        8 + 3 * 8 + 8 + 6 * 8
+    } else {
+        0
+    };
+    (
+        per_parcel,
+        fluid + coupling + pressure + momentum + stress + 8,
+    )
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -141,6 +167,15 @@ fn main() -> ExitCode {
                 );
             }
             println!("θp mapped   max {:.4}", sim.volume_fraction().max());
+            let (per_parcel, per_cell) = memory_per_item(&sim);
+            let parcels = sim.parcels().len() as f64;
+            let cells = g.cell_count() as f64;
+            println!(
+                "memory      about {:.1} MB ({per_parcel} B per parcel × {} parcels + {per_cell} B per cell × {} cells)",
+                (per_parcel as f64 * parcels + per_cell as f64 * cells) / 1e6,
+                sim.parcels().len(),
+                g.cell_count()
+            );
             let steps = ((sim.case().time.end - sim.time()) / sim.dt()).round();
             println!(
                 "steps       {steps} of {} s to {} s",

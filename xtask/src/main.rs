@@ -3,7 +3,9 @@
 //! - `cargo xtask verify [--quick] [--only A,B,C,D]`: the paper's problems
 //!   against their references (BENCHMARKS.md); exits non-zero on a failure.
 
+mod bench;
 mod metrics;
+mod plots;
 mod verify;
 
 use std::process::ExitCode;
@@ -29,6 +31,12 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
     },
+    /// Time the coupled step per stage on problems C and B (case 1).
+    Bench {
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Run any case file and print its plane-averaged θp along an axis.
     Profile {
         /// The case file.
@@ -47,6 +55,31 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Bench { threads } => {
+            if let Some(n) = threads {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build_global()
+                    .expect("thread pool");
+            }
+            let c = bench::run("problem C (162,057 parcels)", "gravity-settling.ron", 5, 50);
+            bench::print(&c);
+            let b = bench::run(
+                "problem B case 1 (530,000 parcels)",
+                "rayleigh-taylor-a0.47.ron",
+                2,
+                20,
+            );
+            bench::print(&b);
+            if let Some(peak) = bench::peak_memory() {
+                println!(
+                    "\npeak resident memory {:.1} MB ({:.0} B per problem-B parcel if all of it were theirs)",
+                    peak as f64 / 1e6,
+                    peak as f64 / b.parcels
+                );
+            }
+            ExitCode::SUCCESS
+        }
         Command::Profile {
             case,
             end,

@@ -7,7 +7,7 @@ use std::time::Instant;
 use mppic_core::{CaseFile, Simulation};
 use mppic_grid::BoundaryKind;
 
-use crate::metrics;
+use crate::{metrics, plots};
 
 /// One line of the report.
 #[derive(Debug, Clone)]
@@ -33,6 +33,13 @@ pub enum Size {
     Full,
     /// Reduced grids, parcels and times (CI).
     Quick,
+}
+
+/// Where the pictures go: `$MPPIC_VERIFY_OUT`, else `target/verify`.
+pub fn out_dir() -> PathBuf {
+    std::env::var_os("MPPIC_VERIFY_OUT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/verify"))
 }
 
 /// Read a shipped case.
@@ -144,6 +151,7 @@ pub fn problem_a(size: Size) -> Vec<Row> {
     let reference = metrics::DriftFlux::problem_a();
     let mut errors = Vec::new();
     let mut shocks = Vec::new();
+    let mut pictures: Vec<(f64, Vec<(f64, f64)>)> = Vec::new();
     let mut spread = 0.0f64;
     let outcome = run_to(&mut sim, end, |sim| {
         let g = sim.grid();
@@ -172,9 +180,41 @@ pub fn problem_a(size: Size) -> Vec<Row> {
                 metrics::crossing_from_above(&p, &x, 0.1),
                 reference.shock(t),
             ));
+            pictures.push((t, x.iter().copied().zip(p.iter().copied()).collect()));
         }
     });
     let seconds = started.elapsed().as_secs_f64();
+    let mut curves = Vec::new();
+    for (i, (t, points)) in pictures.iter().enumerate() {
+        curves.push(plots::Curve {
+            label: format!("mppic, t = {t} s"),
+            points: points.clone(),
+            line: false,
+            colour: i,
+        });
+        let exact = (0..=1000)
+            .map(|j| j as f64 / 1000.0)
+            .map(|x| (x, reference.theta(x, *t)))
+            .collect();
+        curves.push(plots::Curve {
+            label: format!("drift flux, t = {t} s"),
+            points: exact,
+            line: true,
+            colour: i,
+        });
+    }
+    plots::lines(
+        &out_dir().join(format!(
+            "{}-profiles.png",
+            if size == Size::Quick { "A-quick" } else { "A" }
+        )),
+        "Problem A: y–z averaged θp(x) against the analytic drift-flux solution (Fig. 2)",
+        "x (m, up)",
+        "θp",
+        (0.0, 1.0),
+        (0.0, 0.3),
+        &curves,
+    );
     let mut rows = Vec::new();
     for (t, e) in &errors {
         rows.push(row(
@@ -325,6 +365,12 @@ pub fn problem_c(size: Size) -> Vec<Row> {
     let mut sim = Simulation::new(case).expect("problem C sets up");
     let (mut i010, mut i015, mut top030, mut top_end) = (None, None, None, None);
     let (mut max_cell, mut max_plane) = (0.0f64, 0.0f64);
+    let marks = [0.0, 0.05, 0.1, 0.15, 0.2, 0.3, end];
+    let mut pictures: Vec<(f64, Vec<(f64, f64)>)> = Vec::new();
+    {
+        let (p, z) = profile(&sim, 2);
+        pictures.push((0.0, z.iter().copied().zip(p.iter().copied()).collect()));
+    }
     let outcome = run_to(&mut sim, end, |sim| {
         let t = sim.time();
         let (p, z) = profile(sim, 2);
@@ -342,8 +388,33 @@ pub fn problem_c(size: Size) -> Vec<Row> {
             max_plane = max_plane.max(p.iter().cloned().fold(0.0, f64::max));
         }
         top_end = metrics::crossing_from_above(&p, &z, 0.3);
+        if marks.iter().skip(1).any(|&m| near(t, m, sim.dt())) {
+            pictures.push((t, z.iter().copied().zip(p.iter().copied()).collect()));
+        }
     });
     let seconds = started.elapsed().as_secs_f64();
+    let curves: Vec<plots::Curve> = pictures
+        .iter()
+        .enumerate()
+        .map(|(i, (t, pts))| plots::Curve {
+            label: format!("t = {t} s"),
+            points: pts.iter().map(|&(z, p)| (p, z)).collect(),
+            line: true,
+            colour: i,
+        })
+        .collect();
+    plots::lines(
+        &out_dir().join(format!(
+            "{}-profiles.png",
+            if size == Size::Quick { "C-quick" } else { "C" }
+        )),
+        "Problem C: plane-averaged θp(z) while settling to close pack (Fig. 6)",
+        "θp",
+        "z (m)",
+        (0.0, 0.7),
+        (0.0, 0.3),
+        &curves,
+    );
     let g = sim.grid();
     let (nx, ny, nz) = (g.cells()[0], g.cells()[1], g.cells()[2]);
     let dz = g.spacing()[2];

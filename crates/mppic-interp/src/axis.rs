@@ -54,7 +54,7 @@ impl AxisMap {
     }
 
     /// The position in cell units, clamped to the box `[0, n]`.
-    #[inline]
+    #[inline(always)]
     fn unit(&self, x: f64) -> f64 {
         let s = (x - self.origin) * self.inv_h;
         // `max` first so that NaN maps to 0 rather than escaping.
@@ -63,7 +63,7 @@ impl AxisMap {
 
     /// Every directional quantity of one position at once (the position is
     /// converted to cell units once): `(centre, face, nearest_face, cell)`.
-    #[inline]
+    #[inline(always)]
     pub fn all(&self, x: f64) -> (AxisStencil, AxisStencil, u32, u32) {
         let u = self.unit(x);
         let n = self.cells;
@@ -79,7 +79,7 @@ impl AxisMap {
     }
 
     /// The centre operator for a position already in cell units.
-    #[inline]
+    #[inline(always)]
     fn centre_of_unit(&self, u: f64) -> AxisStencil {
         let n = self.cells;
         if n == 1 {

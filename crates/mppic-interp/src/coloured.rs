@@ -100,7 +100,7 @@ impl<const N: usize> LayerSink<'_, N> {
 
     /// Whether z-node layers `z_lo..=z_hi` lie in the layer window of
     /// `target` (`k − 1 ..= k + 1`) and inside the target.
-    #[inline]
+    #[inline(always)]
     fn stencil_in_window(&self, target: usize, z_lo: u32, z_hi: u32) -> bool {
         let t = self.targets[target];
         let w = &self.window[target];
@@ -114,7 +114,7 @@ impl<const N: usize> LayerSink<'_, N> {
     /// # Panics
     /// When the parcel's stencil leaves the layer's window (the parcel was
     /// handed to the wrong layer). The check is made once per parcel.
-    #[inline]
+    #[inline(always)]
     pub fn scatter(
         &mut self,
         target: usize,
@@ -138,7 +138,7 @@ impl<const N: usize> LayerSink<'_, N> {
     /// Add `values[q] · S_ζ` to value `q` of every node of the parcel's
     /// support in `set`, on an interleaved target of width `W`
     /// ([`Target::interleaved`]).
-    #[inline]
+    #[inline(always)]
     pub fn scatter_many<const W: usize>(
         &mut self,
         target: usize,
@@ -165,7 +165,7 @@ impl<const N: usize> LayerSink<'_, N> {
 
     /// Add `values[q] · W_ζ` (top hat times the boundary multiplier) to value
     /// `q` of the parcel's flux nodes on an interleaved target of width `W`.
-    #[inline]
+    #[inline(always)]
     pub fn scatter_flux_many<const W: usize>(
         &mut self,
         target: usize,

@@ -7,7 +7,7 @@ use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
 
 /// Grid value at a parcel, Σ_ξ S_ξ Q_ξ (Eq. 20). With `field` a gradient
 /// stored on faces this is Eq. (22), the interpolated gradient.
-#[inline]
+#[inline(always)]
 pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field: &[f64]) -> f64 {
     let [sx, sy, sz] = st.axes(set);
     let d = interp.dims(set);
@@ -22,7 +22,7 @@ pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field
 
 /// Visit the 8 nodes of the parcel's support in `set` with their weights
 /// S_ζ (Eq. 11). Duplicate nodes on one-cell axes come with weight 0.
-#[inline]
+#[inline(always)]
 pub fn for_each_node(
     interp: &Interpolator,
     set: OperatorSet,
@@ -106,7 +106,7 @@ impl FluxWeights {
 /// Visit the 4 top-hat flux nodes of the parcel on the face set normal to
 /// `axis`: the nearest face along `axis` times the centre-node hats across
 /// it. The weight passed excludes the [`FluxWeights`] multiplier.
-#[inline]
+#[inline(always)]
 pub fn for_each_flux_node(
     interp: &Interpolator,
     axis: Axis,

@@ -51,7 +51,7 @@ pub struct ParcelStencil {
 
 impl ParcelStencil {
     /// The three directional operators of `set` (Eq. 11).
-    #[inline]
+    #[inline(always)]
     pub fn axes(&self, set: OperatorSet) -> [AxisStencil; 3] {
         match set {
             OperatorSet::Cell => self.centre,
@@ -105,7 +105,7 @@ impl Interpolator {
     }
 
     /// The stencil of a parcel at `position` (m).
-    #[inline]
+    #[inline(always)]
     pub fn stencil(&self, position: DVec3) -> ParcelStencil {
         let p = position.to_array();
         let (cx, fx, nx, kx) = self.axes[0].all(p[0]);

@@ -93,7 +93,7 @@ fn main() -> ExitCode {
             let mut sim = mppic_core::Simulation::new(case).expect("sets up");
             while sim.time() < end - 0.5 * sim.dt() {
                 let d = sim.step().expect("step");
-                if sim.step_count() % every == 0 {
+                if sim.step_count().is_multiple_of(every) {
                     let g = sim.grid();
                     let p =
                         metrics::plane_average(sim.volume_fraction().as_slice(), g.cells(), axis);

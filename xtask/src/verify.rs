@@ -296,7 +296,7 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
             break;
         }
         let (p, z) = profile(&sim, 2);
-        if std::env::var_os("XTASK_TRACE").is_some() && sim.step_count() % 10 == 0 {
+        if std::env::var_os("XTASK_TRACE").is_some() && sim.step_count().is_multiple_of(10) {
             let c: Vec<String> = p.iter().map(|v| format!("{:.2}", v / 0.2)).collect();
             eprintln!(
                 "t={:.3} h={:?} c={}",

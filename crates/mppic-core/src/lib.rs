@@ -11,4 +11,4 @@ pub mod validate;
 pub use case::{CaseError, CaseFile};
 pub mod simulation;
 
-pub use simulation::{Simulation, SimulationError, StageTimes, StepDiagnostics};
+pub use simulation::{Simulation, SimulationError, Snapshot, StageTimes, StepDiagnostics};

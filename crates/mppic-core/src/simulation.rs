@@ -37,7 +37,7 @@ use mppic_grid::{Axis, BoundaryLayout, CellField, FaceFields, Grid, Location};
 use mppic_interp::coloured::Target;
 use mppic_interp::{gather, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet};
 use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law};
-use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector};
+use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, InjectorState};
 use mppic_particles::ledger::MassLedger;
 use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
@@ -158,6 +158,23 @@ impl StageTimes {
             ("sort + map θp", self.sort_and_map),
         ]
     }
+}
+
+/// The state a step hands the next (see [`Simulation::snapshot`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Steps taken.
+    pub step: u64,
+    /// Simulated time (s).
+    pub time: f64,
+    /// The parcels (sorted by cell).
+    pub parcels: Parcels,
+    /// Fluid velocity, pressure and pressure gradient.
+    pub fluid: FluidState,
+    /// Particle mass inside, in and out.
+    pub ledger: MassLedger,
+    /// Each inlet feed's carried volume and generator state.
+    pub injectors: Vec<InjectorState>,
 }
 
 /// The stress stage's state: only built when the case has a model.
@@ -418,6 +435,54 @@ impl Simulation {
     /// The interpolation operators.
     pub fn interpolator(&self) -> &Interpolator {
         &self.interp
+    }
+
+    /// Everything one step hands the next: the parcels, the fluid state,
+    /// the clock, the mass ledger and the inlets' feed state. Restoring it
+    /// into a simulation of the same case continues bit for bit (the rest is
+    /// recomputed every step).
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            step: self.step,
+            time: self.time,
+            parcels: self.parcels.clone(),
+            fluid: self.fluid_state.clone(),
+            ledger: self.ledger,
+            injectors: self.injectors.iter().map(|i| i.state()).collect(),
+        }
+    }
+
+    /// Continue from a [`Snapshot`] of a simulation of the same case.
+    pub fn restore(&mut self, snapshot: Snapshot) -> Result<(), SimulationError> {
+        let bad = |what: &str| {
+            SimulationError::Setup(format!("the checkpoint does not match this case: {what}"))
+        };
+        let f = &snapshot.fluid;
+        if f.pressure.dims() != self.fluid_state.pressure.dims()
+            || f.velocity.x.dims() != self.fluid_state.velocity.x.dims()
+            || f.velocity.y.dims() != self.fluid_state.velocity.y.dims()
+            || f.velocity.z.dims() != self.fluid_state.velocity.z.dims()
+        {
+            return Err(bad("grid size"));
+        }
+        if snapshot.injectors.len() != self.injectors.len() {
+            return Err(bad("number of inlet feeds"));
+        }
+        snapshot
+            .parcels
+            .check_species(self.species.len())
+            .map_err(|e| bad(&e.to_string()))?;
+        self.step = snapshot.step;
+        self.time = snapshot.time;
+        self.parcels = snapshot.parcels;
+        self.fluid_state = snapshot.fluid;
+        self.ledger = snapshot.ledger;
+        for (injector, state) in self.injectors.iter_mut().zip(&snapshot.injectors) {
+            injector.restore(state);
+        }
+        self.sort_and_map();
+        self.last = self.diagnostics_now();
+        Ok(())
     }
 
     /// Sort parcels by cell, rebuild the layer offsets, map θp (Eq. 17).

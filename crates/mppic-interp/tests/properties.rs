@@ -56,7 +56,7 @@ proptest! {
             let mut sum = 0.0;
             let mut count = 0;
             for (n, w) in interp.nodes(set, &st) {
-                prop_assert!(w >= 0.0 && w <= 1.0 + 1e-15, "weight {w}");
+                prop_assert!((0.0..=1.0 + 1e-15).contains(&w), "weight {w}");
                 prop_assert!(n < d[0] * d[1] * d[2]);
                 // compact: every node within one node spacing of the parcel
                 let ijk = [n % d[0], (n / d[0]) % d[1], n / (d[0] * d[1])];

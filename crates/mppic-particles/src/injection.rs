@@ -69,6 +69,21 @@ struct InletFace {
 /// point of the face closest to the circle centre.
 const MAX_TRIES: usize = 64;
 
+/// The step-to-step state of an [`Injector`] (see [`Injector::state`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InjectorState {
+    /// Admitted particle volume not yet a whole parcel (m³), as bits.
+    pub carry: f64,
+    /// Radius of the next parcel (m).
+    pub next_radius: f64,
+    /// The generator's seed.
+    pub seed: [u8; 32],
+    /// The generator's stream.
+    pub stream: u64,
+    /// The generator's position in its stream (32-bit words).
+    pub word_pos: u128,
+}
+
 /// A running inlet feed: the spec, its RNG and reusable per-face buffers.
 #[derive(Debug, Clone)]
 pub struct Injector {
@@ -194,6 +209,30 @@ impl Injector {
     /// Particle volume admitted but not yet emitted as a parcel (m³).
     pub fn carried_volume(&self) -> f64 {
         self.carry
+    }
+
+    /// What the feed carries from step to step (for checkpoints): the
+    /// admitted volume not yet a whole parcel, the next parcel's radius and
+    /// the generator's position.
+    pub fn state(&self) -> InjectorState {
+        InjectorState {
+            carry: self.carry,
+            next_radius: self.next_radius,
+            seed: self.rng.get_seed(),
+            stream: self.rng.get_stream(),
+            word_pos: self.rng.get_word_pos(),
+        }
+    }
+
+    /// Continue from a saved [`InjectorState`]: the next steps feed exactly
+    /// the parcels the saved feed would have fed.
+    pub fn restore(&mut self, state: &InjectorState) {
+        self.carry = state.carry;
+        self.next_radius = state.next_radius;
+        let mut rng = ChaCha8Rng::from_seed(state.seed);
+        rng.set_stream(state.stream);
+        rng.set_word_pos(state.word_pos);
+        self.rng = rng;
     }
 
     /// Feed one step of length `dt` (s): append the new parcels to `parcels`

@@ -44,6 +44,11 @@ enum Command {
         /// End time override (s).
         #[arg(long)]
         end: Option<f64>,
+        /// Continue from this checkpoint (written by an earlier run of the
+        /// same case file); the result is bit for bit that of the run that
+        /// was never stopped, with the same thread count.
+        #[arg(long)]
+        restart: Option<PathBuf>,
     },
     /// Validate a case and print what a run would do.
     Check {
@@ -189,6 +194,7 @@ fn main() -> ExitCode {
             out,
             threads,
             end,
+            restart,
         } => {
             let (case_file, text) = match load(&case) {
                 Ok(c) => c,
@@ -216,13 +222,27 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&case_file.name));
-            let sim = match mppic_core::Simulation::new(case_file) {
+            let checkpoint_every = case_file.output.checkpoint_every;
+            let mut sim = match mppic_core::Simulation::new(case_file) {
                 Ok(s) => s,
                 Err(e) => {
                     eprintln!("error: {}: {e}", case.display());
                     return ExitCode::from(2);
                 }
             };
+            if let Some(path) = &restart {
+                if let Err(e) = mppic::checkpoint::restore(&mut sim, &text, path) {
+                    eprintln!("error: --restart {e}");
+                    return ExitCode::from(2);
+                }
+                println!(
+                    "continuing from step {} (t = {} s) of {}",
+                    sim.step_count(),
+                    sim.time(),
+                    path.display()
+                );
+            }
+            let checkpoints = out.join("checkpoints");
             let mut output = match Output::create(&out, &sim, &text) {
                 Ok(o) => o,
                 Err(e) => {
@@ -237,15 +257,33 @@ fn main() -> ExitCode {
                 let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
             }
             let mut write_error = None;
-            let (sim, s, how) = run_case(sim, end_time, true, &interrupted, |sim, d| match output
-                .step(sim, d)
-            {
-                Ok(()) => std::ops::ControlFlow::Continue(()),
-                Err(e) => {
+            let mut checkpoint_error = None;
+            let (sim, s, how) = run_case(sim, end_time, true, &interrupted, |sim, d| {
+                if let Err(e) = output.step(sim, d) {
                     write_error = Some(e);
-                    std::ops::ControlFlow::Break(())
+                    return std::ops::ControlFlow::Break(());
                 }
+                if checkpoint_every.is_some_and(|k| sim.step_count() % k as u64 == 0) {
+                    if let Err(e) = mppic::checkpoint::write(sim, &text, &checkpoints) {
+                        checkpoint_error = Some(e.to_string());
+                        return std::ops::ControlFlow::Break(());
+                    }
+                }
+                std::ops::ControlFlow::Continue(())
             });
+            if let Some(e) = checkpoint_error {
+                eprintln!("stopped: cannot write a checkpoint: {e}");
+                return ExitCode::from(1);
+            }
+            // A last checkpoint of the state the run ended in (finished,
+            // interrupted or stopped), so it can always be continued.
+            let last_checkpoint = match mppic::checkpoint::write(&sim, &text, &checkpoints) {
+                Ok(p) => Some(p),
+                Err(e) => {
+                    eprintln!("warning: could not write the last checkpoint: {e}");
+                    None
+                }
+            };
             if let Some(e) = write_error {
                 eprintln!("stopped: cannot write the recording: {e}");
                 return ExitCode::from(1);
@@ -280,7 +318,19 @@ fn main() -> ExitCode {
             match how {
                 RunEnd::Finished => ExitCode::SUCCESS,
                 RunEnd::Interrupted => {
-                    println!("interrupted at t = {:.6} s (step {}); the recording is complete up to there", sim.time(), sim.step_count());
+                    println!(
+                        "interrupted at t = {:.6} s (step {}); the recording is complete up to there",
+                        sim.time(),
+                        sim.step_count()
+                    );
+                    if let Some(p) = &last_checkpoint {
+                        println!(
+                            "resume with: mppic run {} --out {} --restart {}",
+                            case.display(),
+                            out.display(),
+                            p.display()
+                        );
+                    }
                     ExitCode::from(130)
                 }
                 RunEnd::Failed(e) => {

@@ -28,13 +28,20 @@ pub struct Output {
 }
 
 impl Output {
-    /// Create `out/<case name>.mcap` and write the metadata and frame 0.
+    /// Create `out/<case name>.mcap` (`out/<case name>-from-step-<n>.mcap`
+    /// for a run continued from a checkpoint) and write the metadata and the
+    /// first frame.
     pub fn create(out: &Path, sim: &Simulation, case_text: &str) -> Result<Self, RecordError> {
         std::fs::create_dir_all(out).map_err(|e| RecordError::Io {
             path: out.to_path_buf(),
             source: e,
         })?;
-        let path = recording_path(out, &sim.case().name);
+        let name = if sim.step_count() == 0 {
+            sim.case().name.clone()
+        } else {
+            format!("{}-from-step-{}", sim.case().name, sim.step_count())
+        };
+        let path = recording_path(out, &name);
         let g = sim.grid();
         let meta = RunMetadata {
             case_name: sim.case().name.clone(),

@@ -6,6 +6,7 @@
 mod bench;
 mod metrics;
 mod plots;
+mod stress;
 mod verify;
 
 use std::process::ExitCode;
@@ -31,6 +32,12 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
     },
+    /// Run the robustness suite of cases/stress/.
+    Stress {
+        /// Cap every case at 0.05 s of simulated time (what CI runs).
+        #[arg(long)]
+        quick: bool,
+    },
     /// Time the coupled step per stage on problems C and B (case 1).
     Bench {
         /// Worker threads (default: all cores).
@@ -55,6 +62,17 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Stress { quick } => {
+            let outcomes: Vec<_> = stress::cases()
+                .iter()
+                .map(|p| stress::run(p, quick.then_some(0.05)))
+                .collect();
+            if stress::report(&outcomes) {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
+        }
         Command::Bench { threads } => {
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()

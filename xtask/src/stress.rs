@@ -57,7 +57,7 @@ pub fn cases() -> Vec<PathBuf> {
 }
 
 /// Run one case (its end time capped at `max_end` when given).
-pub fn run(path: &PathBuf, max_end: Option<f64>) -> Outcome {
+pub fn run(path: &std::path::Path, max_end: Option<f64>) -> Outcome {
     let (mut case, text) = CaseFile::read(path).unwrap_or_else(|e| panic!("{e}"));
     case.validate(&text, path).unwrap_or_else(|e| panic!("{e}"));
     if let Some(end) = max_end {

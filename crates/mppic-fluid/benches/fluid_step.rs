@@ -4,54 +4,11 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use mppic_fluid::*;
-use mppic_grid::{BoundaryLayout, Grid};
+use mppic_grid::BoundaryLayout;
 
-fn problem_b(cells: [usize; 3]) -> Grid {
-    Grid::from_extent(cells, [0.1, 0.1, 0.2], [0.0; 3]).unwrap()
-}
-
-/// Particle sums of a θp = 0.2, ρp = 10 suspension in the upper half,
-/// D = 1e5 /s, at rest (problem B, case 1).
-fn coupling(grid: &Grid, dt: f64) -> Coupling {
-    let mut c = Coupling::zeros(grid);
-    let (theta_p, rho_p, d) = (0.2, 10.0, 1e5);
-    let r = 1.0 + d * dt;
-    let vol = grid.cell_volume();
-    let nz = grid.cells()[2];
-    macro_rules! fill {
-        ($f:expr, $axis:expr, $g:expr) => {{
-            let f = &mut $f;
-            for n in 0..f.drag.len() {
-                let ijk = f.drag.ijk_of(n);
-                let kz = ijk[2];
-                let upper = if $axis == 2 {
-                    kz > nz / 2
-                } else {
-                    kz >= nz / 2
-                };
-                let boundary = ijk[$axis] == 0 || ijk[$axis] == grid.cells()[$axis];
-                if !upper {
-                    continue;
-                }
-                let om = if boundary { 0.5 * vol } else { vol };
-                let v = theta_p * om;
-                f.particle_volume[n] = v;
-                f.pressure_volume[n] = v / r;
-                f.drag[n] = rho_p * v * d / r;
-                f.source[n] = rho_p * v * d * (dt * $g) / r;
-                if !boundary {
-                    f.flux_drag[n] = theta_p * vol * d * dt / r;
-                    f.flux_pressure[n] = theta_p * vol * dt / (rho_p * r);
-                    f.flux_explicit[n] = theta_p * vol * (dt * $g) / r;
-                }
-            }
-        }};
-    }
-    fill!(c.x, 0, 0.0);
-    fill!(c.y, 1, 0.0);
-    fill!(c.z, 2, -9.8);
-    c
-}
+#[path = "common/problem_b.rs"]
+mod problem_b;
+use problem_b::{coupling, problem_b};
 
 fn bench(c: &mut Criterion) {
     let dt = 2e-3;

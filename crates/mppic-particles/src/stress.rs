@@ -48,26 +48,25 @@ pub struct HarrisCrighton {
     pub epsilon: f64,
 }
 
+/// Check 0 < θcp < 1 and 0 < ε < 1, shared by both stress models.
+fn validate_close_pack(close_pack: f64, epsilon: f64) -> Result<(), ParticleError> {
+    in_range(
+        "stress.close_pack",
+        close_pack,
+        1e-6,
+        1.0 - 1e-6,
+        "0 < θcp < 1",
+    )?;
+    in_range("stress.epsilon", epsilon, 1e-300, 1.0 - 1e-12, "0 < ε < 1")?;
+    Ok(())
+}
+
 impl HarrisCrighton {
     /// Check Ps > 0, β ≥ 1, 0 < θcp < 1, 0 < ε < 1.
     pub fn validate(&self) -> Result<(), ParticleError> {
         positive("stress.solid_pressure", self.solid_pressure)?;
         in_range("stress.exponent", self.exponent, 1.0, 1e3, "β ≥ 1")?;
-        in_range(
-            "stress.close_pack",
-            self.close_pack,
-            1e-6,
-            1.0 - 1e-6,
-            "0 < θcp < 1",
-        )?;
-        in_range(
-            "stress.epsilon",
-            self.epsilon,
-            1e-300,
-            1.0 - 1e-12,
-            "0 < ε < 1",
-        )?;
-        Ok(())
+        validate_close_pack(self.close_pack, self.epsilon)
     }
 
     /// τ(θp) of Eq. (33) (Pa). Negative θp is read as 0.
@@ -126,21 +125,7 @@ impl Lun {
             1.0,
             "0 ≤ e ≤ 1",
         )?;
-        in_range(
-            "stress.close_pack",
-            self.close_pack,
-            1e-6,
-            1.0 - 1e-6,
-            "0 < θcp < 1",
-        )?;
-        in_range(
-            "stress.epsilon",
-            self.epsilon,
-            1e-300,
-            1.0 - 1e-12,
-            "0 < ε < 1",
-        )?;
-        Ok(())
+        validate_close_pack(self.close_pack, self.epsilon)
     }
 
     /// The radial distribution function g0(θp), Eq. (36), guarded.

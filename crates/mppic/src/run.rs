@@ -99,6 +99,18 @@ pub fn run_case(
         summary.worst_continuity = summary.worst_continuity.max(diag.continuity_residual);
         if !diag.converged {
             summary.unconverged_steps += 1;
+            if summary.unconverged_steps == 1 {
+                bar.println(format!(
+                    "warning: step {} (t = {:.6} s): the fluid solve did not reach its tolerance \
+                     ({} outer, {} pressure iterations; continuity residual {:.2e}); \
+                     later ones are counted in the summary and recorded per step",
+                    diag.step,
+                    diag.time,
+                    diag.outer_iterations,
+                    diag.pressure_iterations,
+                    diag.continuity_residual
+                ));
+            }
         }
         let elapsed = started.elapsed().as_secs_f64();
         bar.set_position(sim.step_count());

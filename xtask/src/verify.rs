@@ -313,6 +313,44 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
         }
     }
     let seconds = started.elapsed().as_secs_f64();
+    let t_end = times.last().copied().unwrap_or(end);
+    let reference = |alpha: f64| {
+        (0..=100)
+            .map(|i| t_end * i as f64 / 100.0)
+            .map(|t| (t, alpha * atwood * g * t * t))
+            .collect()
+    };
+    plots::lines(
+        &out_dir().join(format!(
+            "B-{atwood:.4}{}-width.png",
+            if size == Size::Quick { "-quick" } else { "" }
+        )),
+        &format!("Problem B, A = {atwood:.4}: mixing half width against α A g t² (Fig. 5)"),
+        "t (s)",
+        "h (m)",
+        (0.0, t_end),
+        (0.0, half_height),
+        &[
+            plots::Curve {
+                label: "mppic".into(),
+                points: times.iter().copied().zip(widths.iter().copied()).collect(),
+                line: true,
+                colour: 0,
+            },
+            plots::Curve {
+                label: "α = 0.05".into(),
+                points: reference(0.05),
+                line: true,
+                colour: 1,
+            },
+            plots::Curve {
+                label: "α = 0.07".into(),
+                points: reference(0.07),
+                line: true,
+                colour: 2,
+            },
+        ],
+    );
     let mut rows = Vec::new();
     match metrics::fit_alpha(&times, &widths, atwood, g, cell, half_height) {
         Some((alpha, r2, n)) => {
@@ -549,13 +587,16 @@ pub fn problem_d(size: Size) -> Vec<Row> {
             0.0
         }
     };
-    let (mut peak, mut highest) = (0.0f64, 0.0f64);
+    // The under-jet series: its maximum must reach 0.9 θcp and stay below
+    // 1.05 θcp (BENCHMARKS.md), so one maximum serves both checks.
+    let mut peak = 0.0f64;
+    let mut series = Vec::new();
     let mut speed = 0.0;
     let outcome = run_to(&mut sim, end, |sim| {
         let theta = sim.volume_fraction().as_slice();
         let mean = under.iter().map(|&c| theta[c]).sum::<f64>() / under.len() as f64;
         peak = peak.max(mean);
-        highest = highest.max(mean);
+        series.push((sim.time(), mean));
         speed = tube_speed(sim);
         if std::env::var_os("XTASK_TRACE").is_some() && sim.step_count() % 100 == 0 {
             let d = sim.last_diagnostics();
@@ -573,6 +614,37 @@ pub fn problem_d(size: Size) -> Vec<Row> {
         }
     });
     let seconds = started.elapsed().as_secs_f64();
+    plots::lines(
+        &out_dir().join(format!(
+            "{}-under-jet.png",
+            if size == Size::Quick { "D-quick" } else { "D" }
+        )),
+        "Problem D: θp at the wall under the jet (Fig. 9)",
+        "t (s)",
+        "θp, bottom cells within 1.5 cm of the axis",
+        (0.0, end),
+        (0.0, 0.6),
+        &[
+            plots::Curve {
+                label: "mppic".into(),
+                points: series.clone(),
+                line: true,
+                colour: 0,
+            },
+            plots::Curve {
+                label: "0.9 θcp".into(),
+                points: vec![(0.0, 0.45), (end, 0.45)],
+                line: true,
+                colour: 1,
+            },
+            plots::Curve {
+                label: "1.05 θcp".into(),
+                points: vec![(0.0, 0.525), (end, 0.525)],
+                line: true,
+                colour: 2,
+            },
+        ],
+    );
     let mut rows = Vec::new();
     rows.push(row(
         label,
@@ -585,10 +657,10 @@ pub fn problem_d(size: Size) -> Vec<Row> {
     rows.push(row(
         label,
         "under-jet θp never exceeds",
-        format!("{highest:.4}"),
+        format!("{peak:.4}"),
         "≤ 0.525 (1.05 θcp)",
         seconds,
-        highest <= 1.05 * close_pack,
+        peak <= 1.05 * close_pack,
     ));
     rows.push(row(
         label,

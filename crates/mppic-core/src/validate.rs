@@ -85,6 +85,11 @@ fn num(x: f64) -> String {
     }
 }
 
+/// Check a dimensionless fraction lies in the closed range [0, 1].
+fn fraction(path: Vec<Segment>, value: f64) -> Result<(), Problem> {
+    in_range(path, value, 0.0, 1.0, false, false, "")
+}
+
 impl CaseFile {
     /// Check every value against its physical range. `text` is the file's
     /// text (to find the line of a bad value) and `file` its path.
@@ -394,15 +399,7 @@ impl CaseFile {
                 message: e.to_string(),
             })?;
             let l = |k: &'static str| vec![key("stress"), key("limiter"), key(k)];
-            in_range(
-                l("restitution"),
-                stress.limiter.restitution,
-                0.0,
-                1.0,
-                false,
-                false,
-                "",
-            )?;
+            fraction(l("restitution"), stress.limiter.restitution)?;
             if let Some(f) = stress.limiter.mean_free_path {
                 in_range(
                     l("mean_free_path"),
@@ -514,23 +511,13 @@ impl CaseFile {
                 in_range(p("velocity"), v, 0.0, 1e4, false, false, "m/s into the box")?;
             }
         }
-        in_range(
+        fraction(
             vec![key("walls"), key("normal_restitution")],
             self.walls.normal_restitution,
-            0.0,
-            1.0,
-            false,
-            false,
-            "",
         )?;
-        in_range(
+        fraction(
             vec![key("walls"), key("tangential_retention")],
             self.walls.tangential_retention,
-            0.0,
-            1.0,
-            false,
-            false,
-            "",
         )?;
         in_range(
             vec![key("time"), key("step")],
@@ -566,14 +553,9 @@ impl CaseFile {
             });
         }
         let s = &self.solver;
-        in_range(
+        fraction(
             vec![key("solver"), key("convection_blend")],
             s.convection_blend,
-            0.0,
-            1.0,
-            false,
-            false,
-            "",
         )?;
         for (k, t) in [("momentum", s.momentum), ("pressure", s.pressure)] {
             in_range(

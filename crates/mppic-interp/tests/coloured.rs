@@ -43,13 +43,17 @@ fn run(
     (cell, zf)
 }
 
-#[test]
-fn bitwise_independent_of_thread_count() {
-    let grid = Grid::new([7, 5, 11], [0.1, 0.2, 0.1], [0.0; 3]).unwrap();
-    let interp = Interpolator::new(&grid);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+/// `count` random parcels in the box, sorted by cell, with the parcel
+/// offsets of each z-layer (what the coloured scatter takes).
+fn sorted_parcels(
+    grid: &Grid,
+    interp: &Interpolator,
+    count: usize,
+    seed: u64,
+) -> (Vec<DVec3>, Vec<usize>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let ext = grid.extent();
-    let mut pos: Vec<DVec3> = (0..20_000)
+    let mut pos: Vec<DVec3> = (0..count)
         .map(|_| {
             DVec3::new(
                 rng.random::<f64>() * ext[0],
@@ -66,6 +70,14 @@ fn bitwise_independent_of_thread_count() {
     for k in 0..grid.n(Axis::Z) {
         offsets[k + 1] += offsets[k];
     }
+    (pos, offsets)
+}
+
+#[test]
+fn bitwise_independent_of_thread_count() {
+    let grid = Grid::new([7, 5, 11], [0.1, 0.2, 0.1], [0.0; 3]).unwrap();
+    let interp = Interpolator::new(&grid);
+    let (pos, offsets) = sorted_parcels(&grid, &interp, 20_000, 3);
     let one = run(1, &interp, &pos, &offsets);
     for threads in [2, 3, 4] {
         let many = run(threads, &interp, &pos, &offsets);
@@ -122,25 +134,7 @@ fn interleaved_scatter_matches_separate_targets() {
     let interp = Interpolator::new(&grid);
     let layout = mppic_grid::BoundaryLayout::walls(&grid);
     let weights = mppic_interp::FluxWeights::new(&grid, &layout);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    let ext = grid.extent();
-    let mut pos: Vec<DVec3> = (0..3000)
-        .map(|_| {
-            DVec3::new(
-                rng.random::<f64>() * ext[0],
-                rng.random::<f64>() * ext[1],
-                rng.random::<f64>() * ext[2],
-            )
-        })
-        .collect();
-    pos.sort_by_key(|p| interp.cell_index(*p));
-    let mut offsets = vec![0usize; grid.n(Axis::Z) + 1];
-    for p in &pos {
-        offsets[interp.stencil(*p).cell[2] as usize + 1] += 1;
-    }
-    for k in 0..grid.n(Axis::Z) {
-        offsets[k + 1] += offsets[k];
-    }
+    let (pos, offsets) = sorted_parcels(&grid, &interp, 3000, 11);
     let set = OperatorSet::Face(Axis::Y);
     let len: usize = interp.dims(set).iter().product();
     let (mut a, mut b, mut flux) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);

@@ -128,10 +128,15 @@ fn main() -> ExitCode {
                         .sqrt();
                     let pp =
                         metrics::plane_average(sim.fluid().pressure.as_slice(), g.cells(), axis);
+                    let f = d.particle_forces;
                     println!(
-                        "t={:.4} max={:.4} rms_u={rms:.2e} p_first={:.1} p_last={:.1} [{}]  ({})",
+                        "t={:.4} max={:.4} rms_u={rms:.2e} F[fluid {:.3} stress {:.3} walls {:.3} weight {:.3}] p_first={:.1} p_last={:.1} [{}]  ({})",
                         d.time,
                         d.max_volume_fraction,
+                        f.fluid[axis],
+                        f.stress[axis],
+                        f.walls[axis],
+                        d.mass_inside * sim.case().gravity[axis],
                         pp[0],
                         pp[pp.len() - 1],
                         s.join(" "),

@@ -11,4 +11,6 @@ pub mod validate;
 pub use case::{CaseError, CaseFile};
 pub mod simulation;
 
-pub use simulation::{Simulation, SimulationError, Snapshot, StageTimes, StepDiagnostics};
+pub use simulation::{
+    ParticleForces, Simulation, SimulationError, Snapshot, StageTimes, StepDiagnostics,
+};

@@ -42,7 +42,7 @@ use mppic_particles::ledger::MassLedger;
 use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
 use mppic_particles::update::{
-    drag_velocity, update_velocity, Gathered, MeanVelocity, ParcelProperties, StepConstants,
+    drag_velocity, update_velocity_split, Gathered, MeanVelocity, ParcelProperties, StepConstants,
     StressStage,
 };
 use mppic_particles::walls::{move_parcel, MoveOutcome, WallReflection};
@@ -127,6 +127,35 @@ pub struct StepDiagnostics {
     pub wall_seconds: f64,
     /// Wall time of each stage (s).
     pub stages: StageTimes,
+    /// The forces on the particles this step, booked by their source.
+    pub particle_forces: ParticleForces,
+}
+
+/// The forces on all the parcels in one step (N), from the momentum each
+/// part of the update gave them: Σ m Δu / Δt. Gravity is M g and is not
+/// repeated here. Over a time average, a steady bed has
+/// `fluid + stress + walls + M g ≈ 0`, and the pressure drop that carries
+/// the bed is −fluid·ĝ / A: what `stress` and `walls` carry, the gas does
+/// not (issue 9).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ParticleForces {
+    /// From the fluid: drag and pressure gradient, Eq. (38)'s
+    /// m (ũp − uⁿ)/Δt less gravity.
+    pub fluid: DVec3,
+    /// From the particle stress through the limiter, Eqs. (39)–(43):
+    /// m (u^{n+1} − ũp)/Δt.
+    pub stress: DVec3,
+    /// From the walls (reflections, Sec. IV.A's boundary handling):
+    /// m (u_after − u^{n+1})/Δt for parcels that stay in the box.
+    pub walls: DVec3,
+}
+
+impl ParticleForces {
+    fn add(&mut self, other: &Self) {
+        self.fluid += other.fluid;
+        self.stress += other.stress;
+        self.walls += other.walls;
+    }
 }
 
 /// Wall time of each stage of one step (s).
@@ -219,6 +248,8 @@ pub struct Simulation {
     theta_p: CellField,
     drag: Vec<f64>,
     outcome: Vec<MoveOutcome>,
+    /// Per-chunk force sums of `update_parcels`, added in chunk order.
+    chunk_forces: Vec<ParticleForces>,
     stress: Option<StressState>,
     injectors: Vec<Injector>,
     ledger: MassLedger,
@@ -354,6 +385,7 @@ impl Simulation {
             layer_offsets: vec![0; grid.n(Axis::Z) + 1],
             drag: Vec::new(),
             outcome: Vec::new(),
+            chunk_forces: Vec::new(),
             sorter: CellSort::new(),
             step: 0,
             last: StepDiagnostics::default(),
@@ -756,11 +788,16 @@ impl Simulation {
         Ok(())
     }
 
-    /// Step 5: the split velocity update, the move, walls and openings.
-    fn update_parcels(&mut self) {
+    /// Step 5: the split velocity update, the move, walls and openings;
+    /// returns the forces the parcels felt, summed per chunk of parcels and
+    /// then in chunk order (the same bits for any thread count).
+    fn update_parcels(&mut self) -> ParticleForces {
         let n = self.parcels.len();
         self.outcome.clear();
         self.outcome.resize(n, MoveOutcome::Inside);
+        self.chunk_forces.clear();
+        self.chunk_forces
+            .resize(n.div_ceil(CHUNK), ParticleForces::default());
         let interp = &self.interp;
         let grid = &self.grid;
         let boundary = &self.boundary;
@@ -779,16 +816,18 @@ impl Simulation {
             position,
             velocity,
             radius,
+            count,
             species: kind,
-            ..
         } = &mut self.parcels;
-        let (radius, kind) = (&*radius, &*kind);
+        let (radius, count, kind) = (&*radius, &*count, &*kind);
         position
             .par_chunks_mut(CHUNK)
             .zip(velocity.par_chunks_mut(CHUNK))
             .zip(self.outcome.par_chunks_mut(CHUNK))
+            .zip(self.chunk_forces.par_iter_mut())
             .enumerate()
-            .for_each(|(c, ((pos, vel), out))| {
+            .for_each(|(c, (((pos, vel), out), forces))| {
+                let mut impulse = ParticleForces::default();
                 for i in 0..pos.len() {
                     let n = c * CHUNK + i;
                     let st = interp.stencil(pos[i]);
@@ -809,13 +848,34 @@ impl Simulation {
                         density: species[kind[n] as usize].density,
                         radius: radius[n],
                     };
-                    let u = update_velocity(vel[i], parcel, drag[n], &gathered, &step, stage);
+                    let split =
+                        update_velocity_split(vel[i], parcel, drag[n], &gathered, &step, stage);
+                    let u = split.velocity;
                     let (x, v, outcome) = move_parcel(grid, boundary, walls, pos[i], u, dt);
+                    let mass = parcel.density
+                        * count[n]
+                        * mppic_particles::parcels::particle_volume(radius[n]);
+                    impulse.fluid += mass * (split.drag_velocity - vel[i] - dt * step.gravity);
+                    impulse.stress += mass * (u - split.drag_velocity);
+                    if !matches!(outcome, MoveOutcome::Left { .. }) {
+                        impulse.walls += mass * (v - u);
+                    }
                     pos[i] = x;
                     vel[i] = v;
                     out[i] = outcome;
                 }
+                *forces = impulse;
             });
+        let mut total = ParticleForces::default();
+        for f in &self.chunk_forces {
+            total.add(f);
+        }
+        let per_second = 1.0 / self.dt;
+        ParticleForces {
+            fluid: total.fluid * per_second,
+            stress: total.stress * per_second,
+            walls: total.walls * per_second,
+        }
     }
 
     /// Remove parcels that left; their mass goes to the outflow.
@@ -864,7 +924,7 @@ impl Simulation {
         lap(&mut stages.fluid);
         self.compute_stress()?;
         lap(&mut stages.stress);
-        self.update_parcels();
+        let particle_forces = self.update_parcels();
         lap(&mut stages.update);
         let left = self.remove_exited();
         let mut injected = 0;
@@ -892,6 +952,7 @@ impl Simulation {
         diag.left = left;
         lap(&mut stages.sort_and_map);
         diag.stages = stages;
+        diag.particle_forces = particle_forces;
         diag.wall_seconds = started.elapsed().as_secs_f64();
         self.last = diag;
         self.check_finite()?;

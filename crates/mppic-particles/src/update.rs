@@ -333,6 +333,29 @@ pub fn update_velocity(
     step: &StepConstants,
     stress: Option<&StressStage>,
 ) -> DVec3 {
+    update_velocity_split(velocity, parcel, drag, gathered, step, stress).velocity
+}
+
+/// The two parts of Eq. (37) that [`update_velocity`] adds up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SplitVelocity {
+    /// ũp, Eq. (38): every force but the particle stress (m/s).
+    pub drag_velocity: DVec3,
+    /// u^{n+1} = ũp + u_τ (Eqs. 37, 40–43) (m/s).
+    pub velocity: DVec3,
+}
+
+/// [`update_velocity`], also returning ũp, so that a caller can book the
+/// stress impulse m (u^{n+1} − ũp) apart from the fluid's (m (ũp − uⁿ)).
+#[inline]
+pub fn update_velocity_split(
+    velocity: DVec3,
+    parcel: ParcelProperties,
+    drag: f64,
+    gathered: &Gathered,
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> SplitVelocity {
     let u_tilde = drag_velocity(
         velocity,
         parcel.density,
@@ -342,7 +365,10 @@ pub fn update_velocity(
         step,
     );
     let Some(stage) = stress else {
-        return u_tilde;
+        return SplitVelocity {
+            drag_velocity: u_tilde,
+            velocity: u_tilde,
+        };
     };
     let grad = gathered.stress_gradient;
     let estimate = stress_velocity_estimate(
@@ -367,7 +393,7 @@ pub fn update_velocity(
             reference,
             stage.limiter.restitution,
         );
-    match stage.limiter.mean_free_path {
+    let velocity = match stage.limiter.mean_free_path {
         Some(mfp) => cap_mean_free_path(
             u,
             reference,
@@ -378,6 +404,10 @@ pub fn update_velocity(
             step.dt,
         ),
         None => u,
+    };
+    SplitVelocity {
+        drag_velocity: u_tilde,
+        velocity,
     }
 }
 

@@ -1,6 +1,6 @@
 //! Project tasks.
 //!
-//! - `cargo xtask verify [--quick] [--only A,B,C,D]`: the paper's problems
+//! - `cargo xtask verify [--quick] [--only A,B,C,D,bed]`: the paper's problems
 //!   against their references (BENCHMARKS.md); exits non-zero on a failure.
 
 mod bench;
@@ -172,6 +172,9 @@ fn main() -> ExitCode {
             }
             if want("D") {
                 rows.extend(verify::problem_d(size));
+            }
+            if want("bed") {
+                rows.extend(verify::problem_bed(size));
             }
             if verify::report(&rows, size) {
                 ExitCode::SUCCESS

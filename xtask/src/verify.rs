@@ -722,3 +722,272 @@ pub fn report(rows: &[Row], size: Size) -> bool {
     println!("\n{} passed, {} failed", rows.len() - failed, failed);
     failed == 0
 }
+
+/// One fluidized-bed run's time series and averages (issue 9).
+struct BedRun {
+    /// (t, Δp − ρf g z_plane) (s, Pa): the pressure drop that carries the bed.
+    pressure_drop: Vec<(f64, f64)>,
+    /// Time-averaged pressure drop over the window (Pa).
+    mean_drop: f64,
+    /// Time-averaged rms parcel speed over the window (m/s).
+    mean_rms_speed: f64,
+    /// Time-averaged bed height, twice the mass-weighted mean parcel height (m).
+    mean_height: f64,
+    /// Largest cell θp after 0.5 s.
+    max_after: f64,
+    /// Buoyant weight per area at the end, m g (1 − ρf/ρp) / A (Pa).
+    buoyant_weight: f64,
+    outcome: Result<(), String>,
+    seconds: f64,
+    sim: Simulation,
+}
+
+/// The plane above the bed where the fluidized bed's pressure drop is read (m).
+const BED_PLANE: f64 = 0.40;
+
+fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
+    let mut case = load("fluidized-bed.ron");
+    for p in &mut case.boundaries {
+        if let BoundaryKind::VelocityInlet {
+            superficial_velocity: u,
+        } = &mut p.kind
+        {
+            *u = superficial_velocity;
+        }
+    }
+    let (end, window_start) = match size {
+        Size::Full => (3.0, 1.0),
+        Size::Quick => {
+            // An 8 × 8 column of the same 1 cm cells and parcel density.
+            case.domain.cells = [8, 8, 50];
+            case.domain.size = [0.08, 0.08, 0.50];
+            case.initial[0].max = [0.08, 0.08, 0.15];
+            case.initial[0].parcels = 28_444;
+            if superficial_velocity < 0.175 {
+                (1.0, 0.5)
+            } else {
+                (1.5, 0.5)
+            }
+        }
+    };
+    case.time.end = end;
+    let rho_f = case.fluid.density;
+    let rho_p = case.species[0].density;
+    let g = -case.gravity[2];
+    let started = Instant::now();
+    let mut sim = Simulation::new(case).expect("the fluidized bed sets up");
+    let grid = sim.grid().clone();
+    let [nx, ny, nz] = grid.cells();
+    let h = grid.spacing();
+    let area = (nx as f64 * h[0]) * (ny as f64 * h[1]);
+    let plane = ((BED_PLANE / h[2]) as usize).min(nz - 1);
+    let z_plane = (plane as f64 + 0.5) * h[2];
+    let mut series = Vec::new();
+    let (mut sum_drop, mut sum_rms, mut sum_height, mut max_after) = (0.0, 0.0, 0.0, 0.0f64);
+    let mut samples = 0usize;
+    let outcome = run_to(&mut sim, end, |sim| {
+        let t = sim.time();
+        let p = metrics::plane_average(sim.fluid().pressure.as_slice(), grid.cells(), 2);
+        // The inlet face pressure, extrapolated from the two lowest centres.
+        let inlet = p[0] + 0.5 * (p[0] - p[1]);
+        let drop = inlet - p[plane] - rho_f * g * z_plane;
+        series.push((t, drop));
+        if t > 0.5 {
+            max_after = max_after.max(sim.volume_fraction().max());
+        }
+        if t >= window_start - 0.5 * sim.dt() {
+            let parcels = sim.parcels();
+            let n = parcels.len().max(1) as f64;
+            let rms = (parcels
+                .velocity
+                .iter()
+                .map(|u| u.length_squared())
+                .sum::<f64>()
+                / n)
+                .sqrt();
+            let (mut mz, mut m) = (0.0, 0.0);
+            for i in 0..parcels.len() {
+                let w = parcels.count[i] * parcels.radius[i].powi(3);
+                mz += w * parcels.position[i].z;
+                m += w;
+            }
+            sum_drop += drop;
+            sum_rms += rms;
+            sum_height += if m > 0.0 { 2.0 * mz / m } else { 0.0 };
+            samples += 1;
+        }
+    });
+    let s = samples.max(1) as f64;
+    BedRun {
+        pressure_drop: series,
+        mean_drop: sum_drop / s,
+        mean_rms_speed: sum_rms / s,
+        mean_height: sum_height / s,
+        max_after,
+        buoyant_weight: sim.last_diagnostics().mass_inside * g * (1.0 - rho_f / rho_p) / area,
+        outcome,
+        seconds: started.elapsed().as_secs_f64(),
+        sim,
+    }
+}
+
+/// The drag law's pressure drop across a fixed bed (Pa): from the gas
+/// momentum balance with the particles at rest, −θf dp/dz = θp ρp D u_f
+/// with u_f = U/θf (gas head left out, as in the measured drop).
+fn fixed_bed_drop(sim: &Simulation, superficial_velocity: f64, theta_p: f64, height: f64) -> f64 {
+    use mppic_particles::{DragInputs, DragLaw};
+    let case = sim.case();
+    let law = mppic_particles::drag::Snider2001Law {
+        fluid_density: case.fluid.density,
+        fluid_viscosity: case.fluid.viscosity,
+    };
+    let theta_f = 1.0 - theta_p;
+    let u_f = superficial_velocity / theta_f;
+    let rho_p = case.species[0].density;
+    let d = law.coefficient(&DragInputs {
+        particle_density: rho_p,
+        radius: sim.parcels().radius.first().copied().unwrap_or(0.0),
+        fluid_fraction: theta_f,
+        slip_speed: u_f,
+    });
+    height * theta_p * rho_p * d * u_f / theta_f
+}
+
+/// The fluidized bed of issue 9 at U = 0.10 m/s (packed, still) and
+/// U = 0.60 m/s (bubbling).
+pub fn problem_bed(size: Size) -> Vec<Row> {
+    let quick = size == Size::Quick;
+    let label = |u: f64| {
+        if quick {
+            format!("bed {u:.2} (quick)")
+        } else {
+            format!("bed {u:.2}")
+        }
+    };
+    let window = if quick { "0.5 s–end" } else { "1–3 s" };
+    let mut rows = Vec::new();
+    let still = run_bed(0.10, size);
+    let bubbling = run_bed(0.60, size);
+    plots::lines(
+        &out_dir().join(if quick {
+            "bed-quick-pressure-drop.png"
+        } else {
+            "bed-pressure-drop.png"
+        }),
+        "Fluidized bed: pressure drop inlet → z = 0.4 m, less the gas head",
+        "t (s)",
+        "Δp (Pa)",
+        (0.0, bubbling.pressure_drop.last().map_or(1.0, |p| p.0)),
+        (0.0, 1.6 * bubbling.buoyant_weight),
+        &[
+            plots::Curve {
+                label: "U = 0.60 m/s".into(),
+                points: bubbling.pressure_drop.clone(),
+                line: true,
+                colour: 0,
+            },
+            plots::Curve {
+                label: "U = 0.10 m/s".into(),
+                points: still.pressure_drop.clone(),
+                line: true,
+                colour: 1,
+            },
+            plots::Curve {
+                label: "buoyant weight / area".into(),
+                points: vec![
+                    (0.0, bubbling.buoyant_weight),
+                    (
+                        bubbling.pressure_drop.last().map_or(1.0, |p| p.0),
+                        bubbling.buoyant_weight,
+                    ),
+                ],
+                line: true,
+                colour: 2,
+            },
+        ],
+    );
+    // Below minimum fluidization: packed and still.
+    let l = label(0.10);
+    let reference = fixed_bed_drop(&still.sim, 0.10, 0.58, 0.15);
+    rows.push(row(
+        &l,
+        &format!("rms parcel speed, mean over {window}"),
+        format!("{:.2e} m/s", still.mean_rms_speed),
+        "< 1e-3 m/s",
+        still.seconds,
+        still.mean_rms_speed < 1e-3,
+    ));
+    rows.push(row(
+        &l,
+        "pressure drop below the buoyant weight",
+        format!(
+            "{:.0} Pa (weight {:.0} Pa)",
+            still.mean_drop, still.buoyant_weight
+        ),
+        "Δp < m g (1 − ρf/ρp) / A",
+        still.seconds,
+        still.mean_drop < still.buoyant_weight,
+    ));
+    let error = (still.mean_drop - reference).abs() / reference;
+    rows.push(row(
+        &l,
+        "pressure drop against the drag law (θp 0.58, 0.15 m)",
+        format!(
+            "{:.0} Pa vs {reference:.0} Pa ({:.1} %)",
+            still.mean_drop,
+            100.0 * error
+        ),
+        "within 10 %",
+        still.seconds,
+        error <= 0.10,
+    ));
+    finite_and_mass(&l, &still.sim, &still.outcome, still.seconds, &mut rows);
+    // Three times minimum fluidization: bubbling.
+    let l = label(0.60);
+    rows.push(row(
+        &l,
+        &format!("rms parcel speed, mean over {window}"),
+        format!("{:.3} m/s", bubbling.mean_rms_speed),
+        "> 0.05 m/s",
+        bubbling.seconds,
+        bubbling.mean_rms_speed > 0.05,
+    ));
+    rows.push(row(
+        &l,
+        &format!("mean bed height over {window}"),
+        format!("{:.4} m", bubbling.mean_height),
+        "> 0.15 m (packed)",
+        bubbling.seconds,
+        bubbling.mean_height > 0.15,
+    ));
+    let error = (bubbling.mean_drop - bubbling.buoyant_weight).abs() / bubbling.buoyant_weight;
+    rows.push(row(
+        &l,
+        &format!("pressure drop over {window} against the weight"),
+        format!(
+            "{:.0} Pa vs {:.0} Pa ({:.1} %)",
+            bubbling.mean_drop,
+            bubbling.buoyant_weight,
+            100.0 * error
+        ),
+        "within 5 %",
+        bubbling.seconds,
+        error <= 0.05,
+    ));
+    rows.push(row(
+        &l,
+        "largest cell θp after 0.5 s",
+        format!("{:.4}", bubbling.max_after),
+        "≤ 0.66 (1.10 θcp)",
+        bubbling.seconds,
+        bubbling.max_after <= 0.66,
+    ));
+    finite_and_mass(
+        &l,
+        &bubbling.sim,
+        &bubbling.outcome,
+        bubbling.seconds,
+        &mut rows,
+    );
+    rows
+}

@@ -42,8 +42,8 @@ use mppic_particles::ledger::MassLedger;
 use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
 use mppic_particles::update::{
-    drag_velocity, update_velocity_split, Gathered, MeanVelocity, ParcelProperties, StepConstants,
-    StressStage,
+    drag_velocity, update_velocity_split, ContactReaction, Gathered, MeanVelocity,
+    ParcelProperties, StepConstants, StressStage,
 };
 use mppic_particles::walls::{move_parcel, MoveOutcome, WallReflection};
 use mppic_particles::{CellSort, DragInputs, DragLaw, DragModel, Parcels, Species, StressModel};
@@ -150,6 +150,53 @@ pub struct ParticleForces {
     pub walls: DVec3,
 }
 
+/// A contact reaction waiting for the end of the step: `impulse` (kg m/s)
+/// along `axis`, to be shared by the parcels of `cell`, from a parcel of
+/// mass `donor_mass` (kg) that had velocity `donor_velocity` (m/s) along the
+/// axis before the limiter ([`ContactReaction::DenserNeighbour`]).
+#[derive(Debug, Clone, Copy)]
+struct Reaction {
+    cell: u32,
+    axis: u8,
+    impulse: f64,
+    donor_mass: f64,
+    donor_velocity: f64,
+}
+
+/// Contact reactions gathered per cell (scratch of `apply_reactions`).
+#[derive(Debug, Clone, Default)]
+struct CellReactions {
+    /// Σ impulse per axis (kg m/s).
+    impulse: Vec<DVec3>,
+    /// Σ donor mass per axis (kg).
+    donor_mass: Vec<DVec3>,
+    /// Σ donor mass × pre-contact velocity per axis (kg m/s).
+    donor_momentum: Vec<DVec3>,
+}
+
+/// What one chunk of `update_parcels` books (its buffers kept between steps).
+#[derive(Debug, Clone, Default)]
+struct ChunkBook {
+    /// Impulses by source (kg m/s).
+    impulse: ParticleForces,
+    reactions: Vec<Reaction>,
+}
+
+/// The cell one step along `axis` from cell `[i, j, k]` toward `+` or `−`,
+/// or `None` past the box.
+fn neighbour_cell(grid: &Grid, ijk: [usize; 3], axis: usize, up: bool) -> Option<usize> {
+    let mut ijk = ijk;
+    if up {
+        ijk[axis] += 1;
+        if ijk[axis] >= grid.cells()[axis] {
+            return None;
+        }
+    } else {
+        ijk[axis] = ijk[axis].checked_sub(1)?;
+    }
+    Some(grid.cell_index(ijk[0], ijk[1], ijk[2]))
+}
+
 impl ParticleForces {
     fn add(&mut self, other: &Self) {
         self.fluid += other.fluid;
@@ -248,8 +295,11 @@ pub struct Simulation {
     theta_p: CellField,
     drag: Vec<f64>,
     outcome: Vec<MoveOutcome>,
-    /// Per-chunk force sums of `update_parcels`, added in chunk order.
-    chunk_forces: Vec<ParticleForces>,
+    /// Per-chunk force sums and contact reactions of `update_parcels`,
+    /// added in chunk order.
+    chunk_books: Vec<ChunkBook>,
+    /// Contact reactions per cell waiting to be shared by its parcels.
+    cell_reactions: CellReactions,
     stress: Option<StressState>,
     injectors: Vec<Injector>,
     ledger: MassLedger,
@@ -385,7 +435,8 @@ impl Simulation {
             layer_offsets: vec![0; grid.n(Axis::Z) + 1],
             drag: Vec::new(),
             outcome: Vec::new(),
-            chunk_forces: Vec::new(),
+            chunk_books: Vec::new(),
+            cell_reactions: CellReactions::default(),
             sorter: CellSort::new(),
             step: 0,
             last: StepDiagnostics::default(),
@@ -795,9 +846,14 @@ impl Simulation {
         let n = self.parcels.len();
         self.outcome.clear();
         self.outcome.resize(n, MoveOutcome::Inside);
-        self.chunk_forces.clear();
-        self.chunk_forces
-            .resize(n.div_ceil(CHUNK), ParticleForces::default());
+        let chunks = n.div_ceil(CHUNK);
+        if self.chunk_books.len() < chunks {
+            self.chunk_books.resize(chunks, ChunkBook::default());
+        }
+        let react = self
+            .stress
+            .as_ref()
+            .is_some_and(|s| s.stage.limiter.reaction == ContactReaction::DenserNeighbour);
         let interp = &self.interp;
         let grid = &self.grid;
         let boundary = &self.boundary;
@@ -812,6 +868,8 @@ impl Simulation {
             gravity: self.gravity,
         };
         let dt = self.dt;
+        let lo = DVec3::from_array(grid.origin());
+        let hi = DVec3::from_array(grid.upper());
         let Parcels {
             position,
             velocity,
@@ -824,10 +882,11 @@ impl Simulation {
             .par_chunks_mut(CHUNK)
             .zip(velocity.par_chunks_mut(CHUNK))
             .zip(self.outcome.par_chunks_mut(CHUNK))
-            .zip(self.chunk_forces.par_iter_mut())
+            .zip(self.chunk_books[..chunks].par_iter_mut())
             .enumerate()
-            .for_each(|(c, (((pos, vel), out), forces))| {
+            .for_each(|(c, (((pos, vel), out), book))| {
                 let mut impulse = ParticleForces::default();
+                book.reactions.clear();
                 for i in 0..pos.len() {
                     let n = c * CHUNK + i;
                     let st = interp.stencil(pos[i]);
@@ -860,15 +919,42 @@ impl Simulation {
                     if !matches!(outcome, MoveOutcome::Left { .. }) {
                         impulse.walls += mass * (v - u);
                     }
+                    if react && split.contact != DVec3::ZERO {
+                        // The reaction goes one cell toward rising τ (the
+                        // dense side); past the box the boundary takes it.
+                        let home = grid
+                            .cell_of(pos[i])
+                            .unwrap_or_else(|| grid.cell_of(pos[i].clamp(lo, hi)).unwrap());
+                        let grad = gathered.stress_gradient.to_array();
+                        for (a, (&j, &g)) in split.contact.to_array().iter().zip(&grad).enumerate()
+                        {
+                            if j == 0.0 {
+                                continue;
+                            }
+                            match neighbour_cell(grid, home, a, g > 0.0) {
+                                Some(cell) => book.reactions.push(Reaction {
+                                    cell: cell as u32,
+                                    axis: a as u8,
+                                    impulse: -mass * j,
+                                    donor_mass: mass,
+                                    donor_velocity: split.drag_velocity[a],
+                                }),
+                                None => {
+                                    impulse.walls[a] += mass * j;
+                                    impulse.stress[a] -= mass * j;
+                                }
+                            }
+                        }
+                    }
                     pos[i] = x;
                     vel[i] = v;
                     out[i] = outcome;
                 }
-                *forces = impulse;
+                book.impulse = impulse;
             });
         let mut total = ParticleForces::default();
-        for f in &self.chunk_forces {
-            total.add(f);
+        for book in &self.chunk_books[..chunks] {
+            total.add(&book.impulse);
         }
         let per_second = 1.0 / self.dt;
         ParticleForces {
@@ -876,6 +962,99 @@ impl Simulation {
             stress: total.stress * per_second,
             walls: total.walls * per_second,
         }
+    }
+
+    /// Share the contact reactions booked by `update_parcels` among the
+    /// parcels now in each target cell (after the sort): Δu = J / M_cell,
+    /// so Σ m Δu = J exactly — except that a cell is never pushed past the
+    /// donors' own pre-contact speed along the axis (a perfectly inelastic
+    /// contact cannot make the struck side faster than the striker, and a
+    /// light cell struck by a heavy stream would otherwise fly off and make
+    /// energy). What the cap holds back, and what lands in an empty cell, is
+    /// taken by no one. Returns (force given, force held back) (N).
+    fn apply_reactions(&mut self, parcels_before: usize) -> (DVec3, DVec3) {
+        let chunks = parcels_before.div_ceil(CHUNK);
+        if self.chunk_books[..chunks]
+            .iter()
+            .all(|b| b.reactions.is_empty())
+        {
+            return (DVec3::ZERO, DVec3::ZERO);
+        }
+        let cells = self.grid.cell_count();
+        let r = &mut self.cell_reactions;
+        if r.impulse.len() != cells {
+            r.impulse = vec![DVec3::ZERO; cells];
+            r.donor_mass = vec![DVec3::ZERO; cells];
+            r.donor_momentum = vec![DVec3::ZERO; cells];
+        }
+        for book in &self.chunk_books[..chunks] {
+            for x in &book.reactions {
+                let (c, a) = (x.cell as usize, x.axis as usize);
+                r.impulse[c][a] += x.impulse;
+                r.donor_mass[c][a] += x.donor_mass;
+                r.donor_momentum[c][a] += x.donor_mass * x.donor_velocity;
+            }
+        }
+        let (mut given, mut held) = (DVec3::ZERO, DVec3::ZERO);
+        for cell in 0..cells {
+            let j = r.impulse[cell];
+            if j == DVec3::ZERO {
+                continue;
+            }
+            let donor_mass = r.donor_mass[cell];
+            let donor_momentum = r.donor_momentum[cell];
+            r.impulse[cell] = DVec3::ZERO;
+            r.donor_mass[cell] = DVec3::ZERO;
+            r.donor_momentum[cell] = DVec3::ZERO;
+            let range = self.sorter.cell_range(cell);
+            let (mut mass, mut momentum) = (0.0, DVec3::ZERO);
+            for n in range.clone() {
+                let m = self.parcels.parcel_mass(n, &self.species);
+                mass += m;
+                momentum += m * self.parcels.velocity[n];
+            }
+            if mass <= 0.0 {
+                held += j;
+                continue;
+            }
+            let mut applied = DVec3::ZERO;
+            for a in 0..3 {
+                if j[a] == 0.0 || donor_mass[a] <= 0.0 {
+                    held[a] += j[a];
+                    continue;
+                }
+                let room = (donor_momentum[a] / donor_mass[a] - momentum[a] / mass) * mass;
+                applied[a] = if j[a] > 0.0 {
+                    j[a].min(room.max(0.0))
+                } else {
+                    j[a].max(room.min(0.0))
+                };
+                held[a] += j[a] - applied[a];
+            }
+            // Share it evenly, but never push a parcel past the donors'
+            // speed; what that keeps back is held too.
+            let du = applied / mass;
+            let limit = donor_momentum / donor_mass.max(DVec3::splat(f64::MIN_POSITIVE));
+            let mut pushed = DVec3::ZERO;
+            for n in range {
+                let m = self.parcels.parcel_mass(n, &self.species);
+                let u = &mut self.parcels.velocity[n];
+                for a in 0..3 {
+                    let step = if du[a] > 0.0 {
+                        du[a].min((limit[a] - u[a]).max(0.0))
+                    } else if du[a] < 0.0 {
+                        du[a].max((limit[a] - u[a]).min(0.0))
+                    } else {
+                        0.0
+                    };
+                    u[a] += step;
+                    pushed[a] += m * step;
+                }
+            }
+            held += applied - pushed;
+            given += pushed;
+        }
+        (given / self.dt, held / self.dt)
     }
 
     /// Remove parcels that left; their mass goes to the outflow.
@@ -924,7 +1103,8 @@ impl Simulation {
         lap(&mut stages.fluid);
         self.compute_stress()?;
         lap(&mut stages.stress);
-        let particle_forces = self.update_parcels();
+        let parcels_updated = self.parcels.len();
+        let mut particle_forces = self.update_parcels();
         lap(&mut stages.update);
         let left = self.remove_exited();
         let mut injected = 0;
@@ -940,6 +1120,11 @@ impl Simulation {
             );
         }
         self.sort_and_map();
+        let (given, held) = self.apply_reactions(parcels_updated);
+        // What no cell took stays with the limiter as an external push: book
+        // it with the walls, so `stress` keeps only the internal part.
+        particle_forces.stress += given + held;
+        particle_forces.walls -= held;
         self.step += 1;
         self.time = self.case.time.start + self.step as f64 * self.dt;
         let mut diag = self.diagnostics_now();

@@ -87,6 +87,7 @@ fn setup() -> (Setup, Parcels) {
                 restitution: 0.0,
                 mean_velocity: MeanVelocity::GravityAware,
                 mean_free_path: None,
+                reaction: Default::default(),
             },
             close_pack: 0.6,
         },

@@ -108,6 +108,30 @@ impl Default for MeanFreePath {
     }
 }
 
+/// Where the momentum goes that the limiter of Eqs. (40)–(41) gives or
+/// takes when it replaces the stress estimate (a *contact* impulse).
+///
+/// The paper's limiter sets a parcel's velocity relative to Ūp and says
+/// nothing of the other side: with Ūp = 0 a stream stopped at a packed plug
+/// gives its momentum to nobody, so a plug with nothing under it hangs in
+/// mid-air (problem D) and a bubbling bed is braked against the walls' frame
+/// (the gas carries ≈ 20 % more than the bed's weight, issue 9). A real
+/// contact pushes back on what it hits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ContactReaction {
+    /// The paper as written: the contact impulse is not handed on
+    /// (particle momentum is not conserved by the limiter).
+    #[default]
+    Discarded,
+    /// Newton's third law: along each axis where the limiter acted, the
+    /// opposite impulse goes to the neighbouring cell on the dense side
+    /// (the side the stress pushes away from), shared by its parcels at
+    /// the end of the step; past a wall or opening, the boundary takes it.
+    /// Particle momentum is then conserved by the stress up to the raw
+    /// stress of Eq. (39) and the boundaries.
+    DenserNeighbour,
+}
+
 /// Settings of the stress part of the update, Eqs. (39)–(43).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -121,6 +145,10 @@ pub struct StressLimiter {
     /// The mean-free-path cap for packed parcels; `None` turns it off.
     #[serde(default)]
     pub mean_free_path: Option<MeanFreePath>,
+    /// Where the limiter's contact impulses go (default: `Discarded`, the
+    /// paper as written).
+    #[serde(default)]
+    pub reaction: ContactReaction,
 }
 
 impl StressLimiter {
@@ -343,6 +371,12 @@ pub struct SplitVelocity {
     pub drag_velocity: DVec3,
     /// u^{n+1} = ũp + u_τ (Eqs. 37, 40–43) (m/s).
     pub velocity: DVec3,
+    /// The part of u^{n+1} − ũp along the axes where the limiter (or the
+    /// mean-free-path cap) replaced the stress estimate δu_τ of Eq. (39):
+    /// a contact impulse per unit mass (m/s), whose reaction belongs to the
+    /// dense side (see [`ContactReaction`]). Zero on axes where the stress
+    /// acted as estimated.
+    pub contact: DVec3,
 }
 
 /// [`update_velocity`], also returning ũp, so that a caller can book the
@@ -368,6 +402,7 @@ pub fn update_velocity_split(
         return SplitVelocity {
             drag_velocity: u_tilde,
             velocity: u_tilde,
+            contact: DVec3::ZERO,
         };
     };
     let grad = gathered.stress_gradient;
@@ -385,14 +420,14 @@ pub fn update_velocity_split(
         grad,
         step.gravity,
     );
-    let u = u_tilde
-        + limit_stress_velocity(
-            estimate,
-            u_tilde,
-            grad,
-            reference,
-            stage.limiter.restitution,
-        );
+    let stress_part = limit_stress_velocity(
+        estimate,
+        u_tilde,
+        grad,
+        reference,
+        stage.limiter.restitution,
+    );
+    let u = u_tilde + stress_part;
     let velocity = match stage.limiter.mean_free_path {
         Some(mfp) => cap_mean_free_path(
             u,
@@ -405,9 +440,18 @@ pub fn update_velocity_split(
         ),
         None => u,
     };
+    // Limited where u_τ is not δu_τ; the cap's change (exactly zero where it
+    // did nothing) is contact too.
+    let limited = |t: f64, e: f64| if t != e { t } else { 0.0 };
+    let contact = DVec3::new(
+        limited(stress_part.x, estimate.x),
+        limited(stress_part.y, estimate.y),
+        limited(stress_part.z, estimate.z),
+    ) + (velocity - u);
     SplitVelocity {
         drag_velocity: u_tilde,
         velocity,
+        contact,
     }
 }
 
@@ -437,6 +481,7 @@ mod tests {
                 restitution,
                 mean_velocity: mode,
                 mean_free_path: None,
+                reaction: ContactReaction::Discarded,
             },
             close_pack: 0.6,
         }
@@ -499,6 +544,25 @@ mod tests {
             }
             assert_eq!((u.x, u.y), (0.0, 0.0));
         }
+    }
+
+    /// The contact part is u_τ where the limiter replaced δu_τ and zero
+    /// where the stress acted as estimated (what `ContactReaction` hands on).
+    #[test]
+    fn contact_is_the_limited_part_only() {
+        let u0 = DVec3::new(0.0, 0.0, -1.0);
+        let s = stage(MeanVelocity::Zero, 0.0);
+        let u_tilde = drag_velocity(u0, 2500.0, 10.0, DVec3::ZERO, DVec3::ZERO, &STEP);
+        let far = update_velocity_split(u0, SAND, 10.0, &bed(0.3, -500.0), &STEP, Some(&s));
+        assert_eq!(far.contact, DVec3::ZERO, "raw stress is not contact");
+        assert_eq!(far.drag_velocity, u_tilde);
+        let near = update_velocity_split(u0, SAND, 10.0, &bed(0.6, -1e8), &STEP, Some(&s));
+        assert_eq!(near.velocity.z, 0.0, "stopped at the bed");
+        assert_eq!(near.contact.z, -u_tilde.z, "the whole stop is contact");
+        assert_eq!((near.contact.x, near.contact.y), (0.0, 0.0));
+        let none = update_velocity_split(u0, SAND, 10.0, &bed(0.6, -1e8), &STEP, None);
+        assert_eq!(none.contact, DVec3::ZERO);
+        assert_eq!(none.velocity, none.drag_velocity);
     }
 
     #[test]

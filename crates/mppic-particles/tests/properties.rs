@@ -68,6 +68,7 @@ proptest! {
                 restitution: gamma,
                 mean_velocity: m,
                 mean_free_path: mfp.then(MeanFreePath::default),
+                reaction: Default::default(),
             },
             close_pack: cp,
         };

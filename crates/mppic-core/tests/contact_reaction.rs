@@ -1,0 +1,77 @@
+//! The limiter's contact reaction (`ContactReaction`): a moving packed slab
+//! runs into a slab at rest in a closed box without gravity or drag. With
+//! the paper's limiter (`Discarded`) the stopped parcels' momentum goes to
+//! no one and shows up as a large net stress force; handed to the denser
+//! neighbour most of it stays with the particles (measured: the net stress
+//! impulse falls from 2.2e−2 to 8.2e−3 N s; the rest is the raw stress of
+//! Eq. 39, which the Zero-frame limiter applies on one side of a contact
+//! only, and what the speed cap holds back), and no parcel ends up faster
+//! than the striking slab was.
+
+use std::path::Path;
+
+use mppic_core::{CaseFile, Simulation};
+
+fn case(reaction: &str) -> CaseFile {
+    let text = format!(
+        r#"Case(
+    name: "slabs",
+    description: "a moving slab strikes a slab at rest",
+    domain: Domain(cells: (4, 4, 20), size: (0.04, 0.04, 0.20)),
+    gravity: (0.0, 0.0, 0.0),
+    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
+    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 1.0e-4))],
+    initial: [
+        Region(species: "sand", min: (0, 0, 0.06), max: (0.04, 0.04, 0.10), volume_fraction: 0.55,
+               parcels: 4000, placement: UniformRandom(seed: 1)),
+        Region(species: "sand", min: (0, 0, 0.12), max: (0.04, 0.04, 0.14), volume_fraction: 0.55,
+               parcels: 2000, placement: UniformRandom(seed: 2), velocity: (0.0, 0.0, -0.5)),
+    ],
+    drag: Constant(coefficient: 0.0),
+    stress: Some(Stress(
+        model: HarrisCrighton((solid_pressure: 10.0, exponent: 3.0, close_pack: 0.6, epsilon: 1.0e-7)),
+        limiter: StressLimiter(restitution: 0.0, mean_velocity: Zero, reaction: {reaction}),
+        predictor: true,
+    )),
+    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
+    time: Time(step: 0.001, end: 0.1),
+)"#
+    );
+    let path = Path::new("slabs.ron");
+    let case = CaseFile::parse(&text, path).expect("parses");
+    case.validate(&text, path).expect("valid");
+    case
+}
+
+/// (∫ |net stress force along z| dt (N s), largest parcel speed seen (m/s)).
+fn run(reaction: &str) -> (f64, f64) {
+    let mut sim = Simulation::new(case(reaction)).expect("sets up");
+    let (mut impulse, mut fastest) = (0.0f64, 0.0f64);
+    for _ in 0..80 {
+        let d = sim.step().expect("steps");
+        impulse += d.particle_forces.stress.z.abs() * d.dt;
+        fastest = fastest.max(d.max_parcel_velocity);
+    }
+    (impulse, fastest)
+}
+
+#[test]
+fn the_struck_slab_takes_the_momentum_the_striker_loses() {
+    let (discarded, _) = run("Discarded");
+    let (handed_on, fastest) = run("DenserNeighbour");
+    // The striking slab: 2000 parcels' worth of θp 0.55 in 0.04 × 0.04 ×
+    // 0.02 m³ of sand at 0.5 m/s carries 0.0088 kg m/s.
+    let striker = 0.55 * 0.04 * 0.04 * 0.02 * 2500.0 * 0.5;
+    assert!(
+        discarded > 0.3 * striker,
+        "the paper's limiter throws the striker's momentum away: {discarded:.2e} of {striker:.2e}"
+    );
+    assert!(
+        handed_on < 0.5 * discarded,
+        "handed on, the net stress impulse {handed_on:.2e} should be under half of {discarded:.2e}"
+    );
+    assert!(
+        fastest <= 0.5 * (1.0 + 1e-9) + 1e-6,
+        "no parcel outruns the striker: {fastest}"
+    );
+}

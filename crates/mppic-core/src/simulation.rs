@@ -39,6 +39,7 @@ use mppic_interp::{gather, scatter, ColouredScatter, FluxWeights, Interpolator, 
 use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law};
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, InjectorState};
 use mppic_particles::ledger::MassLedger;
+use mppic_particles::parcels::{cell_index_of, particle_volume};
 use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
 use mppic_particles::update::{
@@ -182,26 +183,22 @@ struct ChunkBook {
     reactions: Vec<Reaction>,
 }
 
-/// The cell one step along `axis` from cell `[i, j, k]` toward `+` or `−`,
-/// or `None` past the box.
-fn neighbour_cell(grid: &Grid, ijk: [usize; 3], axis: usize, up: bool) -> Option<usize> {
-    let mut ijk = ijk;
-    if up {
-        ijk[axis] += 1;
-        if ijk[axis] >= grid.cells()[axis] {
-            return None;
-        }
-    } else {
-        ijk[axis] = ijk[axis].checked_sub(1)?;
-    }
-    Some(grid.cell_index(ijk[0], ijk[1], ijk[2]))
-}
-
-impl ParticleForces {
-    fn add(&mut self, other: &Self) {
+impl std::ops::AddAssign for ParticleForces {
+    fn add_assign(&mut self, other: Self) {
         self.fluid += other.fluid;
         self.stress += other.stress;
         self.walls += other.walls;
+    }
+}
+
+impl std::ops::Mul<f64> for ParticleForces {
+    type Output = Self;
+    fn mul(self, factor: f64) -> Self {
+        Self {
+            fluid: self.fluid * factor,
+            stress: self.stress * factor,
+            walls: self.walls * factor,
+        }
     }
 }
 
@@ -868,8 +865,6 @@ impl Simulation {
             gravity: self.gravity,
         };
         let dt = self.dt;
-        let lo = DVec3::from_array(grid.origin());
-        let hi = DVec3::from_array(grid.upper());
         let Parcels {
             position,
             velocity,
@@ -911,9 +906,7 @@ impl Simulation {
                         update_velocity_split(vel[i], parcel, drag[n], &gathered, &step, stage);
                     let u = split.velocity;
                     let (x, v, outcome) = move_parcel(grid, boundary, walls, pos[i], u, dt);
-                    let mass = parcel.density
-                        * count[n]
-                        * mppic_particles::parcels::particle_volume(radius[n]);
+                    let mass = parcel.density * count[n] * particle_volume(radius[n]);
                     impulse.fluid += mass * (split.drag_velocity - vel[i] - dt * step.gravity);
                     impulse.stress += mass * (u - split.drag_velocity);
                     if !matches!(outcome, MoveOutcome::Left { .. }) {
@@ -922,16 +915,14 @@ impl Simulation {
                     if react && split.contact != DVec3::ZERO {
                         // The reaction goes one cell toward rising τ (the
                         // dense side); past the box the boundary takes it.
-                        let home = grid
-                            .cell_of(pos[i])
-                            .unwrap_or_else(|| grid.cell_of(pos[i].clamp(lo, hi)).unwrap());
+                        let home = grid.cell_ijk(cell_index_of(grid, pos[i]));
                         let grad = gathered.stress_gradient.to_array();
                         for (a, (&j, &g)) in split.contact.to_array().iter().zip(&grad).enumerate()
                         {
                             if j == 0.0 {
                                 continue;
                             }
-                            match neighbour_cell(grid, home, a, g > 0.0) {
+                            match grid.neighbour(home, Axis::ALL[a], g > 0.0) {
                                 Some(cell) => book.reactions.push(Reaction {
                                     cell: cell as u32,
                                     axis: a as u8,
@@ -954,14 +945,9 @@ impl Simulation {
             });
         let mut total = ParticleForces::default();
         for book in &self.chunk_books[..chunks] {
-            total.add(&book.impulse);
+            total += book.impulse;
         }
-        let per_second = 1.0 / self.dt;
-        ParticleForces {
-            fluid: total.fluid * per_second,
-            stress: total.stress * per_second,
-            walls: total.walls * per_second,
-        }
+        total * (1.0 / self.dt)
     }
 
     /// Share the contact reactions booked by `update_parcels` among the

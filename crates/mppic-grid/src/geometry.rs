@@ -233,6 +233,20 @@ impl Grid {
         [index % nx, (index / nx) % ny, index / (nx * ny)]
     }
 
+    /// The linear index of the cell next to `[i, j, k]` along `axis`, on
+    /// its upper side when `upper`, else its lower side; `None` past the box.
+    #[inline]
+    pub fn neighbour(&self, ijk: [usize; 3], axis: Axis, upper: bool) -> Option<usize> {
+        let a = axis.index();
+        let mut ijk = ijk;
+        ijk[a] = if upper {
+            Some(ijk[a] + 1).filter(|&i| i < self.cells[a])?
+        } else {
+            ijk[a].checked_sub(1)?
+        };
+        Some(self.cell_index(ijk[0], ijk[1], ijk[2]))
+    }
+
     /// Centre of cell `(i, j, k)` (m).
     #[inline]
     pub fn cell_centre(&self, i: usize, j: usize, k: usize) -> DVec3 {

@@ -28,3 +28,19 @@ fn bad_grids_name_the_axis() {
     let err = Grid::new([1, 1, 1], [1.0, 1.0, -2.0], [0.0; 3]).unwrap_err();
     assert!(err.to_string().contains("along z"), "{err}");
 }
+
+#[test]
+fn neighbours_stop_at_the_box() {
+    let g = Grid::new([3, 4, 5], [1.0; 3], [0.0; 3]).unwrap();
+    assert_eq!(
+        g.neighbour([1, 2, 3], Axis::X, true),
+        Some(g.cell_index(2, 2, 3))
+    );
+    assert_eq!(
+        g.neighbour([1, 2, 3], Axis::Z, false),
+        Some(g.cell_index(1, 2, 2))
+    );
+    assert_eq!(g.neighbour([2, 0, 0], Axis::X, true), None);
+    assert_eq!(g.neighbour([2, 0, 0], Axis::Y, false), None);
+    assert_eq!(g.neighbour([0, 3, 4], Axis::Z, true), None);
+}

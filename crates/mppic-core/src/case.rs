@@ -329,6 +329,7 @@ pub const FIELD_PATHS: &[&str] = &[
     "stress.limiter.mean_velocity",
     "stress.limiter.restitution",
     "stress.limiter.mean_free_path",
+    "stress.limiter.reaction",
     "stress.predictor",
     "boundaries",
     "boundaries.name",

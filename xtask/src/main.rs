@@ -1,12 +1,13 @@
 //! Project tasks.
 //!
-//! - `cargo xtask verify [--quick] [--only A,B,C,D,bed]`: the paper's problems
+//! - `cargo xtask verify [--quick | --sweep] [--only A,B,C,D,bed]`: the paper's problems
 //!   against their references (BENCHMARKS.md); exits non-zero on a failure.
 
 mod bench;
 mod metrics;
 mod plots;
 mod stress;
+mod sweep;
 mod verify;
 
 use std::process::ExitCode;
@@ -28,9 +29,14 @@ enum Command {
         /// The reduced set (minutes on 2 cores; what CI runs).
         #[arg(long)]
         quick: bool,
-        /// Only these problems (comma separated: A, B, C, D).
+        /// Only these problems (comma separated: A, B, C, D, bed).
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
+        /// Run A, B (case 1) and C at three resolutions each (grid and
+        /// parcels together) and write error against run time, per problem,
+        /// as CSV and PNG.
+        #[arg(long, conflicts_with = "quick")]
+        sweep: bool,
     },
     /// Run the robustness suite of cases/stress/.
     Stress {
@@ -146,7 +152,14 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Command::Verify { quick, only } => {
+        Command::Verify {
+            sweep: true, only, ..
+        } => {
+            let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));
+            sweep::run(&want);
+            ExitCode::SUCCESS
+        }
+        Command::Verify { quick, only, .. } => {
             let size = if quick { Size::Quick } else { Size::Full };
             let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));
             let mut rows = Vec::new();
@@ -155,7 +168,7 @@ fn main() -> ExitCode {
             }
             if want("B") {
                 let cases: &[(&str, f64)] = match size {
-                    Size::Quick => &[("rayleigh-taylor-a0.47.ron", 0.4737)],
+                    Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737)],
                     Size::Full => &[
                         ("rayleigh-taylor-a0.47.ron", 0.4737),
                         ("rayleigh-taylor-a0.29.ron", 0.2857),

@@ -24,15 +24,66 @@ pub struct Row {
     pub seconds: f64,
     /// Whether it passed.
     pub pass: bool,
+    /// The check's error against its reference, where it has one (what
+    /// `--sweep` plots against run time).
+    pub error: Option<f64>,
 }
 
-/// How big a run: the paper's size, or the reduced quick set.
+/// How big a run: the paper's size, the reduced quick set, or one level of
+/// the resolution sweep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Size {
     /// The paper's size.
     Full,
     /// Reduced grids, parcels and times (CI).
     Quick,
+    /// Level 0 (coarsest) to [`SWEEP_LEVELS`] − 1 (the paper's grid) of
+    /// `--sweep`: grid and parcel count scaled together.
+    Sweep(usize),
+}
+
+/// Levels of `--sweep`.
+pub const SWEEP_LEVELS: usize = 3;
+
+impl Size {
+    /// The suffix of labels and picture names.
+    fn suffix(self) -> String {
+        match self {
+            Size::Full => String::new(),
+            Size::Quick => " (quick)".into(),
+            Size::Sweep(l) => format!(" (sweep {l})"),
+        }
+    }
+
+    /// The suffix of picture file names.
+    fn file_suffix(self) -> String {
+        match self {
+            Size::Full => String::new(),
+            Size::Quick => "-quick".into(),
+            Size::Sweep(l) => format!("-sweep{l}"),
+        }
+    }
+}
+
+/// `cells` scaled to sweep level `level` (of [`SWEEP_LEVELS`]), each axis by
+/// the same factor: 0.5, 0.75, 1 of the paper's count (at least 2).
+pub fn sweep_cells(cells: [usize; 3], level: usize) -> [usize; 3] {
+    let factor = 0.5 + 0.5 * level as f64 / (SWEEP_LEVELS - 1) as f64;
+    cells.map(|n| ((n as f64 * factor).round() as usize).max(2))
+}
+
+/// Problem A's cells at sweep level `level`: refined along x only (it must
+/// stay one-dimensional), with an even count so that the mixture's lower
+/// edge at x = 0.5 m lies on a cell face (the lattice placement needs it).
+pub fn problem_a_sweep_cells(paper: [usize; 3], level: usize) -> [usize; 3] {
+    let nx = sweep_cells(paper, level)[0];
+    [nx + nx % 2, paper[1], paper[2]]
+}
+
+/// `parcels` scaled like the cell count from `from` to `to`.
+fn scaled_parcels(parcels: usize, from: [usize; 3], to: [usize; 3]) -> usize {
+    let count = |c: [usize; 3]| (c[0] * c[1] * c[2]) as f64;
+    (parcels as f64 * count(to) / count(from)).round() as usize
 }
 
 /// Where the pictures go: `$MPPIC_VERIFY_OUT`, else `target/verify`.
@@ -68,6 +119,15 @@ fn row(
         tolerance: tolerance.into(),
         seconds,
         pass,
+        error: None,
+    }
+}
+
+impl Row {
+    /// This row with its error against the reference.
+    fn with_error(mut self, error: f64) -> Self {
+        self.error = Some(error);
+        self
     }
 }
 
@@ -139,12 +199,16 @@ pub fn problem_a(size: Size) -> Vec<Row> {
             }
             vec![1.0, 2.0]
         }
+        Size::Sweep(level) => {
+            // Sheets per cell kept: parcels follow the x cell count.
+            let cells = problem_a_sweep_cells(case.domain.cells, level);
+            case.domain.cells = cells;
+            case.initial[0].parcels =
+                scaled_parcels(case.initial[0].parcels, [50, 1, 1], [cells[0], 1, 1]);
+            vec![1.0, 2.0, 3.0, 4.0]
+        }
     };
-    let label = if size == Size::Quick {
-        "A (quick)"
-    } else {
-        "A"
-    };
+    let label = &format!("A{}", size.suffix());
     let end = *times.last().unwrap();
     let started = Instant::now();
     let mut sim = Simulation::new(case).expect("problem A sets up");
@@ -204,10 +268,7 @@ pub fn problem_a(size: Size) -> Vec<Row> {
         });
     }
     plots::lines(
-        &out_dir().join(format!(
-            "{}-profiles.png",
-            if size == Size::Quick { "A-quick" } else { "A" }
-        )),
+        &out_dir().join(format!("A{}-profiles.png", size.file_suffix())),
         "Problem A: y–z averaged θp(x) against the analytic drift-flux solution (Fig. 2)",
         "x (m, up)",
         "θp",
@@ -217,14 +278,17 @@ pub fn problem_a(size: Size) -> Vec<Row> {
     );
     let mut rows = Vec::new();
     for (t, e) in &errors {
-        rows.push(row(
-            label,
-            &format!("relative L1 error at t = {t} s"),
-            format!("{e:.4}"),
-            "≤ 0.08",
-            seconds,
-            *e <= 0.08,
-        ));
+        rows.push(
+            row(
+                label,
+                &format!("relative L1 error at t = {t} s"),
+                format!("{e:.4}"),
+                "≤ 0.08",
+                seconds,
+                *e <= 0.08,
+            )
+            .with_error(*e),
+        );
     }
     for (t, got, want) in &shocks {
         let (measured, pass) = match got {
@@ -275,6 +339,13 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
             case.initial[0].parcels = 66_250;
             format!("B A={atwood:.4} (quick)")
         }
+        Size::Sweep(level) => {
+            let cells = sweep_cells(case.domain.cells, level);
+            case.initial[0].parcels =
+                scaled_parcels(case.initial[0].parcels, case.domain.cells, cells);
+            case.domain.cells = cells;
+            format!("B A={atwood:.4}{}", size.suffix())
+        }
     };
     let g = -case.gravity[2];
     let end = case.time.end;
@@ -321,10 +392,7 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
             .collect()
     };
     plots::lines(
-        &out_dir().join(format!(
-            "B-{atwood:.4}{}-width.png",
-            if size == Size::Quick { "-quick" } else { "" }
-        )),
+        &out_dir().join(format!("B-{atwood:.4}{}-width.png", size.file_suffix())),
         &format!("Problem B, A = {atwood:.4}: mixing half width against α A g t² (Fig. 5)"),
         "t (s)",
         "h (m)",
@@ -354,14 +422,19 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
     let mut rows = Vec::new();
     match metrics::fit_alpha(&times, &widths, atwood, g, cell, half_height) {
         Some((alpha, r2, n)) => {
-            rows.push(row(
-                &label,
-                "fitted α",
-                format!("{alpha:.4} ({n} samples)"),
-                "0.03 ≤ α ≤ 0.10",
-                seconds,
-                (0.03..=0.10).contains(&alpha),
-            ));
+            // Error: the distance from the measured band 0.05–0.07.
+            let error = (0.05 - alpha).max(alpha - 0.07).max(0.0);
+            rows.push(
+                row(
+                    &label,
+                    "fitted α",
+                    format!("{alpha:.4} ({n} samples)"),
+                    "0.03 ≤ α ≤ 0.10",
+                    seconds,
+                    (0.03..=0.10).contains(&alpha),
+                )
+                .with_error(error),
+            );
             rows.push(row(
                 &label,
                 "√h straight over the window",
@@ -390,14 +463,21 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
 /// Problem C: gravity-dominated sedimentation to close pack.
 pub fn problem_c(size: Size) -> Vec<Row> {
     let mut case = load("gravity-settling.ron");
-    let label = match size {
-        Size::Full => "C",
+    match size {
+        Size::Full => {}
         Size::Quick => {
             case.initial[0].parcels = 40_000;
             case.time.end = 0.6;
-            "C (quick)"
         }
-    };
+        Size::Sweep(level) => {
+            let cells = sweep_cells(case.domain.cells, level);
+            case.initial[0].parcels =
+                scaled_parcels(case.initial[0].parcels, case.domain.cells, cells);
+            case.domain.cells = cells;
+            case.time.end = 0.3;
+        }
+    }
+    let label = &format!("C{}", size.suffix());
     let end = case.time.end;
     let started = Instant::now();
     let mut sim = Simulation::new(case).expect("problem C sets up");
@@ -442,10 +522,7 @@ pub fn problem_c(size: Size) -> Vec<Row> {
         })
         .collect();
     plots::lines(
-        &out_dir().join(format!(
-            "{}-profiles.png",
-            if size == Size::Quick { "C-quick" } else { "C" }
-        )),
+        &out_dir().join(format!("C{}-profiles.png", size.file_suffix())),
         "Problem C: plane-averaged θp(z) while settling to close pack (Fig. 6)",
         "θp",
         "z (m)",
@@ -468,22 +545,29 @@ pub fn problem_c(size: Size) -> Vec<Row> {
             .unwrap_or_else(|| "none".into())
     };
     let within = |v: Option<f64>, r: f64, tol: f64| v.is_some_and(|v| (v - r).abs() <= tol);
-    rows.push(row(
-        label,
-        "interface at 0.10 s (ref 0.2576; free fall 0.251)",
-        opt(i010),
-        "within 0.01 m of 0.2576",
-        seconds,
-        within(i010, 0.2576, 0.01),
-    ));
-    rows.push(row(
-        label,
-        "interface at 0.15 s (ref 0.2131; free fall 0.190)",
-        opt(i015),
-        "within 0.01 m of 0.2131",
-        seconds,
-        within(i015, 0.2131, 0.01),
-    ));
+    let miss = |v: Option<f64>, r: f64| v.map_or(f64::INFINITY, |v| (v - r).abs());
+    rows.push(
+        row(
+            label,
+            "interface at 0.10 s (ref 0.2576; free fall 0.251)",
+            opt(i010),
+            "within 0.01 m of 0.2576",
+            seconds,
+            within(i010, 0.2576, 0.01),
+        )
+        .with_error(miss(i010, 0.2576)),
+    );
+    rows.push(
+        row(
+            label,
+            "interface at 0.15 s (ref 0.2131; free fall 0.190)",
+            opt(i015),
+            "within 0.01 m of 0.2131",
+            seconds,
+            within(i015, 0.2131, 0.01),
+        )
+        .with_error(miss(i015, 0.2131)),
+    );
     rows.push(row(
         label,
         "bed top at 0.3 s",
@@ -543,13 +627,10 @@ pub fn problem_c(size: Size) -> Vec<Row> {
 /// Problem D: a particle jet onto a plate.
 pub fn problem_d(size: Size) -> Vec<Row> {
     let mut case = load("particle-jet.ron");
-    let label = match size {
-        Size::Full => "D",
-        Size::Quick => {
-            case.time.end = 0.1;
-            "D (quick)"
-        }
-    };
+    if size == Size::Quick {
+        case.time.end = 0.1;
+    }
+    let label = &format!("D{}", size.suffix());
     let end = case.time.end;
     let close_pack = 0.5;
     let started = Instant::now();
@@ -615,10 +696,7 @@ pub fn problem_d(size: Size) -> Vec<Row> {
     });
     let seconds = started.elapsed().as_secs_f64();
     plots::lines(
-        &out_dir().join(format!(
-            "{}-under-jet.png",
-            if size == Size::Quick { "D-quick" } else { "D" }
-        )),
+        &out_dir().join(format!("D{}-under-jet.png", size.file_suffix())),
         "Problem D: θp at the wall under the jet (Fig. 9)",
         "t (s)",
         "θp, bottom cells within 1.5 cm of the axis",
@@ -756,7 +834,7 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
         }
     }
     let (end, window_start) = match size {
-        Size::Full => (3.0, 1.0),
+        Size::Full | Size::Sweep(_) => (3.0, 1.0),
         Size::Quick => {
             // An 8 × 8 column of the same 1 cm cells and parcel density.
             case.domain.cells = [8, 8, 50];

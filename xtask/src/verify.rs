@@ -546,28 +546,20 @@ pub fn problem_c(size: Size) -> Vec<Row> {
     };
     let within = |v: Option<f64>, r: f64, tol: f64| v.is_some_and(|v| (v - r).abs() <= tol);
     let miss = |v: Option<f64>, r: f64| v.map_or(f64::INFINITY, |v| (v - r).abs());
-    rows.push(
-        row(
-            label,
-            "interface at 0.10 s (ref 0.2576; free fall 0.251)",
-            opt(i010),
-            "within 0.01 m of 0.2576",
-            seconds,
-            within(i010, 0.2576, 0.01),
-        )
-        .with_error(miss(i010, 0.2576)),
-    );
-    rows.push(
-        row(
-            label,
-            "interface at 0.15 s (ref 0.2131; free fall 0.190)",
-            opt(i015),
-            "within 0.01 m of 0.2131",
-            seconds,
-            within(i015, 0.2131, 0.01),
-        )
-        .with_error(miss(i015, 0.2131)),
-    );
+    for (t, got, reference, free_fall) in [(0.10, i010, 0.2576, 0.251), (0.15, i015, 0.2131, 0.190)]
+    {
+        rows.push(
+            row(
+                label,
+                &format!("interface at {t:.2} s (ref {reference}; free fall {free_fall:.3})"),
+                opt(got),
+                &format!("within 0.01 m of {reference}"),
+                seconds,
+                within(got, reference, 0.01),
+            )
+            .with_error(miss(got, reference)),
+        );
+    }
     rows.push(row(
         label,
         "bed top at 0.3 s",

@@ -799,6 +799,9 @@ struct BedRun {
     pressure_drop: Vec<(f64, f64)>,
     /// Time-averaged pressure drop over the window (Pa).
     mean_drop: f64,
+    /// Time-averaged drag-law drop of the bed as it lies (Pa): the fixed-bed
+    /// drop of each cell layer below the plane at its plane-averaged θp.
+    mean_drag_law_drop: f64,
     /// Time-averaged rms parcel speed over the window (m/s).
     mean_rms_speed: f64,
     /// Time-averaged bed height, twice the mass-weighted mean parcel height (m).
@@ -854,6 +857,7 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
     let z_plane = (plane as f64 + 0.5) * h[2];
     let mut series = Vec::new();
     let (mut sum_drop, mut sum_rms, mut sum_height, mut max_after) = (0.0, 0.0, 0.0, 0.0f64);
+    let mut sum_law = 0.0;
     let mut samples = 0usize;
     let outcome = run_to(&mut sim, end, |sim| {
         let t = sim.time();
@@ -881,6 +885,13 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
                 mz += w * parcels.position[i].z;
                 m += w;
             }
+            // The drag law across the bed as it lies: layer by layer, with
+            // each layer's plane-averaged θp, below the measuring plane.
+            let theta = metrics::plane_average(sim.volume_fraction().as_slice(), grid.cells(), 2);
+            sum_law += theta[..plane]
+                .iter()
+                .map(|&t| fixed_bed_drop(sim, superficial_velocity, t, h[2]))
+                .sum::<f64>();
             sum_drop += drop;
             sum_rms += rms;
             sum_height += if m > 0.0 { 2.0 * mz / m } else { 0.0 };
@@ -891,6 +902,7 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
     BedRun {
         pressure_drop: series,
         mean_drop: sum_drop / s,
+        mean_drag_law_drop: sum_law / s,
         mean_rms_speed: sum_rms / s,
         mean_height: sum_height / s,
         max_after,
@@ -978,7 +990,8 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
     );
     // Below minimum fluidization: packed and still.
     let l = label(0.10);
-    let reference = fixed_bed_drop(&still.sim, 0.10, 0.58, 0.15);
+    let loose = fixed_bed_drop(&still.sim, 0.10, 0.58, 0.15);
+    let reference = still.mean_drag_law_drop;
     rows.push(row(
         &l,
         &format!("rms parcel speed, mean over {window}"),
@@ -998,10 +1011,12 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
         still.seconds,
         still.mean_drop < still.buoyant_weight,
     ));
+    // The packed bed settles from the seeded θp 0.58 to close pack (0.60):
+    // the drag law is held to the bed as it lies; the seeded value is shown.
     let error = (still.mean_drop - reference).abs() / reference;
     rows.push(row(
         &l,
-        "pressure drop against the drag law (θp 0.58, 0.15 m)",
+        "pressure drop against the drag law, bed as it lies",
         format!(
             "{:.0} Pa vs {reference:.0} Pa ({:.1} %)",
             still.mean_drop,
@@ -1010,6 +1025,17 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
         "within 10 %",
         still.seconds,
         error <= 0.10,
+    ));
+    rows.push(row(
+        &l,
+        "drag law for the seeded bed (θp 0.58, 0.15 m)",
+        format!(
+            "{loose:.0} Pa ({:+.1} % from the measured)",
+            100.0 * (loose - still.mean_drop) / still.mean_drop
+        ),
+        "reported",
+        still.seconds,
+        true,
     ));
     finite_and_mass(&l, &still.sim, &still.outcome, still.seconds, &mut rows);
     // Three times minimum fluidization: bubbling.

@@ -6,6 +6,7 @@
 //! description ([`case`]) and its validation; the per-step diagnostics.
 
 pub mod case;
+pub mod reaction;
 pub mod validate;
 
 pub use case::{CaseError, CaseFile};

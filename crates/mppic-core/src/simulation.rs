@@ -51,6 +51,7 @@ use mppic_particles::{CellSort, DragInputs, DragLaw, DragModel, Parcels, Species
 use rayon::prelude::*;
 
 use crate::case::{CaseFile, FeedVelocity};
+use crate::reaction::{Reaction, ReactionBook, PAST_THE_BOX};
 
 /// Parcels per rayon task in the per-parcel passes.
 const CHUNK: usize = 2048;
@@ -149,30 +150,6 @@ pub struct ParticleForces {
     /// From the walls (reflections, Sec. IV.A's boundary handling):
     /// m (u_after − u^{n+1})/Δt for parcels that stay in the box.
     pub walls: DVec3,
-}
-
-/// A contact reaction waiting for the end of the step: `impulse` (kg m/s)
-/// along `axis`, to be shared by the parcels of `cell`, from a parcel of
-/// mass `donor_mass` (kg) that had velocity `donor_velocity` (m/s) along the
-/// axis before the limiter ([`ContactReaction::DenserNeighbour`]).
-#[derive(Debug, Clone, Copy)]
-struct Reaction {
-    cell: u32,
-    axis: u8,
-    impulse: f64,
-    donor_mass: f64,
-    donor_velocity: f64,
-}
-
-/// Contact reactions gathered per cell (scratch of `apply_reactions`).
-#[derive(Debug, Clone, Default)]
-struct CellReactions {
-    /// Σ impulse per axis (kg m/s).
-    impulse: Vec<DVec3>,
-    /// Σ donor mass per axis (kg).
-    donor_mass: Vec<DVec3>,
-    /// Σ donor mass × pre-contact velocity per axis (kg m/s).
-    donor_momentum: Vec<DVec3>,
 }
 
 /// What one chunk of `update_parcels` books (its buffers kept between steps).
@@ -296,7 +273,7 @@ pub struct Simulation {
     /// added in chunk order.
     chunk_books: Vec<ChunkBook>,
     /// Contact reactions per cell waiting to be shared by its parcels.
-    cell_reactions: CellReactions,
+    reactions: ReactionBook,
     stress: Option<StressState>,
     injectors: Vec<Injector>,
     ledger: MassLedger,
@@ -433,7 +410,7 @@ impl Simulation {
             drag: Vec::new(),
             outcome: Vec::new(),
             chunk_books: Vec::new(),
-            cell_reactions: CellReactions::default(),
+            reactions: ReactionBook::default(),
             sorter: CellSort::new(),
             step: 0,
             last: StepDiagnostics::default(),
@@ -850,7 +827,7 @@ impl Simulation {
         let react = self
             .stress
             .as_ref()
-            .is_some_and(|s| s.stage.limiter.reaction == ContactReaction::DenserNeighbour);
+            .is_some_and(|s| s.stage.limiter.reaction != ContactReaction::Discarded);
         let interp = &self.interp;
         let grid = &self.grid;
         let boundary = &self.boundary;
@@ -915,26 +892,30 @@ impl Simulation {
                     if react && split.contact != DVec3::ZERO {
                         // The reaction goes one cell toward rising τ (the
                         // dense side); past the box the boundary takes it.
-                        let home = grid.cell_ijk(cell_index_of(grid, pos[i]));
+                        let home_cell = cell_index_of(grid, pos[i]);
+                        let home = grid.cell_ijk(home_cell);
                         let grad = gathered.stress_gradient.to_array();
                         for (a, (&j, &g)) in split.contact.to_array().iter().zip(&grad).enumerate()
                         {
                             if j == 0.0 {
                                 continue;
                             }
-                            match grid.neighbour(home, Axis::ALL[a], g > 0.0) {
-                                Some(cell) => book.reactions.push(Reaction {
-                                    cell: cell as u32,
-                                    axis: a as u8,
-                                    impulse: -mass * j,
-                                    donor_mass: mass,
-                                    donor_velocity: split.drag_velocity[a],
-                                }),
-                                None => {
-                                    impulse.walls[a] += mass * j;
-                                    impulse.stress[a] -= mass * j;
-                                }
+                            let target = grid.neighbour(home, Axis::ALL[a], g > 0.0);
+                            if target.is_none() {
+                                impulse.walls[a] += mass * j;
+                                impulse.stress[a] -= mass * j;
                             }
+                            book.reactions.push(Reaction {
+                                // Past the box it only marks the cell as
+                                // pressing on the boundary.
+                                cell: target.map_or(PAST_THE_BOX, |c| c as u32),
+                                home: home_cell as u32,
+                                axis: a as u8,
+                                upper: g > 0.0,
+                                impulse: if target.is_some() { -mass * j } else { 0.0 },
+                                donor_mass: mass,
+                                donor_velocity: split.drag_velocity[a],
+                            });
                         }
                     }
                     pos[i] = x;
@@ -951,96 +932,28 @@ impl Simulation {
     }
 
     /// Share the contact reactions booked by `update_parcels` among the
-    /// parcels now in each target cell (after the sort): Δu = J / M_cell,
-    /// so Σ m Δu = J exactly — except that a cell is never pushed past the
-    /// donors' own pre-contact speed along the axis (a perfectly inelastic
-    /// contact cannot make the struck side faster than the striker, and a
-    /// light cell struck by a heavy stream would otherwise fly off and make
-    /// energy). What the cap holds back, and what lands in an empty cell, is
-    /// taken by no one. Returns (force given, force held back) (N).
+    /// parcels now in each target cell (after the sort), as the case's
+    /// `ContactReaction` says (see [`crate::reaction`]). Returns (force
+    /// given, force held back) (N).
     fn apply_reactions(&mut self, parcels_before: usize) -> (DVec3, DVec3) {
         let chunks = parcels_before.div_ceil(CHUNK);
-        if self.chunk_books[..chunks]
-            .iter()
-            .all(|b| b.reactions.is_empty())
-        {
+        let books = &self.chunk_books[..chunks];
+        if books.iter().all(|b| b.reactions.is_empty()) {
             return (DVec3::ZERO, DVec3::ZERO);
         }
-        let cells = self.grid.cell_count();
-        let r = &mut self.cell_reactions;
-        if r.impulse.len() != cells {
-            r.impulse = vec![DVec3::ZERO; cells];
-            r.donor_mass = vec![DVec3::ZERO; cells];
-            r.donor_momentum = vec![DVec3::ZERO; cells];
-        }
-        for book in &self.chunk_books[..chunks] {
-            for x in &book.reactions {
-                let (c, a) = (x.cell as usize, x.axis as usize);
-                r.impulse[c][a] += x.impulse;
-                r.donor_mass[c][a] += x.donor_mass;
-                r.donor_momentum[c][a] += x.donor_mass * x.donor_velocity;
-            }
-        }
-        let (mut given, mut held) = (DVec3::ZERO, DVec3::ZERO);
-        for cell in 0..cells {
-            let j = r.impulse[cell];
-            if j == DVec3::ZERO {
-                continue;
-            }
-            let donor_mass = r.donor_mass[cell];
-            let donor_momentum = r.donor_momentum[cell];
-            r.impulse[cell] = DVec3::ZERO;
-            r.donor_mass[cell] = DVec3::ZERO;
-            r.donor_momentum[cell] = DVec3::ZERO;
-            let range = self.sorter.cell_range(cell);
-            let (mut mass, mut momentum) = (0.0, DVec3::ZERO);
-            for n in range.clone() {
-                let m = self.parcels.parcel_mass(n, &self.species);
-                mass += m;
-                momentum += m * self.parcels.velocity[n];
-            }
-            if mass <= 0.0 {
-                held += j;
-                continue;
-            }
-            let mut applied = DVec3::ZERO;
-            for a in 0..3 {
-                if j[a] == 0.0 || donor_mass[a] <= 0.0 {
-                    held[a] += j[a];
-                    continue;
-                }
-                let room = (donor_momentum[a] / donor_mass[a] - momentum[a] / mass) * mass;
-                applied[a] = if j[a] > 0.0 {
-                    j[a].min(room.max(0.0))
-                } else {
-                    j[a].max(room.min(0.0))
-                };
-                held[a] += j[a] - applied[a];
-            }
-            // Share it evenly, but never push a parcel past the donors'
-            // speed; what that keeps back is held too.
-            let du = applied / mass;
-            let limit = donor_momentum / donor_mass.max(DVec3::splat(f64::MIN_POSITIVE));
-            let mut pushed = DVec3::ZERO;
-            for n in range {
-                let m = self.parcels.parcel_mass(n, &self.species);
-                let u = &mut self.parcels.velocity[n];
-                for a in 0..3 {
-                    let step = if du[a] > 0.0 {
-                        du[a].min((limit[a] - u[a]).max(0.0))
-                    } else if du[a] < 0.0 {
-                        du[a].max((limit[a] - u[a]).min(0.0))
-                    } else {
-                        0.0
-                    };
-                    u[a] += step;
-                    pushed[a] += m * step;
-                }
-            }
-            held += applied - pushed;
-            given += pushed;
-        }
-        (given / self.dt, held / self.dt)
+        let chain = self
+            .stress
+            .as_ref()
+            .is_some_and(|s| s.stage.limiter.reaction == ContactReaction::ForceChain);
+        let out = self.reactions.apply(
+            &self.grid,
+            &self.sorter,
+            &mut self.parcels,
+            &self.species,
+            books.iter().flat_map(|b| b.reactions.iter()),
+            chain,
+        );
+        (out.given / self.dt, out.held / self.dt)
     }
 
     /// Remove parcels that left; their mass goes to the outflow.

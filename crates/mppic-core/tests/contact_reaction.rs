@@ -9,7 +9,9 @@
 //! move with them, so no neighbour can take the push — and 8.2e−3 is the
 //! stress book's remainder (the raw stress of Eq. 39, which that limiter
 //! applies on one side of a contact only). No parcel ends up faster than
-//! the striking slab was.
+//! the striking slab was. With force chains and returns (`ForceChain`) a
+//! third stays (7.0e−3): what a struck cell cannot take goes back to the
+//! cells behind it instead of being lost.
 
 use std::path::Path;
 
@@ -68,6 +70,7 @@ fn the_struck_slab_takes_the_momentum_the_striker_loses() {
     let striker: f64 = -0.55 * 0.04 * 0.04 * 0.02 * 2500.0 * 0.5;
     let (discarded, _) = run("Discarded");
     let (handed_on, fastest) = run("DenserNeighbour");
+    let (chained, fastest_chained) = run("ForceChain");
     assert!(
         discarded.abs() < 0.01 * striker.abs(),
         "the paper's limiter throws the striker's momentum away: {discarded:.2e} of {striker:.2e}"
@@ -77,7 +80,13 @@ fn the_struck_slab_takes_the_momentum_the_striker_loses() {
         "handed on, the particles keep {handed_on:.2e} of {striker:.2e}"
     );
     assert!(
-        fastest <= 0.5 * (1.0 + 1e-9) + 1e-6,
-        "no parcel outruns the striker: {fastest}"
+        chained / striker > handed_on / striker && chained / striker <= 1.0 + 1e-9,
+        "returned along the chain, the particles keep more: {chained:.2e} of {striker:.2e}"
     );
+    for speed in [fastest, fastest_chained] {
+        assert!(
+            speed <= 0.5 * (1.0 + 1e-9) + 1e-6,
+            "no parcel outruns the striker: {speed}"
+        );
+    }
 }

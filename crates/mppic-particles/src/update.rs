@@ -128,8 +128,16 @@ pub enum ContactReaction {
     /// (the side the stress pushes away from), shared by its parcels at
     /// the end of the step; past a wall or opening, the boundary takes it.
     /// Particle momentum is then conserved by the stress up to the raw
-    /// stress of Eq. (39) and the boundaries.
+    /// stress of Eq. (39) and the boundaries — except what the struck
+    /// cell cannot take without outrunning the strikers, which is lost.
     DenserNeighbour,
+    /// `DenserNeighbour`, plus force chains and returns: a reaction passes
+    /// on through cells whose own parcels press the same way this step (to
+    /// the boundary, for a bed at rest on its floor), and what a struck
+    /// cell cannot take goes back along the chain to the cells it came
+    /// from, so a packed region moving as a whole keeps its momentum
+    /// (`mppic_core::reaction` has the details). For gas-supported beds.
+    ForceChain,
 }
 
 /// Settings of the stress part of the update, Eqs. (39)–(43).

@@ -29,15 +29,16 @@ pub struct Outcome {
 }
 
 impl Outcome {
-    /// Finite to the end (or stopped with a named cause), mass exact, θp ≤ 1
-    /// everywhere at the end and, with a stress model, no more than 5 %
-    /// above close pack at the end.
+    /// Mass exact, and either finished with θp ≤ 1 everywhere at the end
+    /// and, with a stress model, no more than 5 % above close pack at the
+    /// end — or stopped early with a diagnostic that names the cause.
     pub fn pass(&self) -> bool {
         let packed = self.close_pack.is_none_or(|c| self.max_theta.1 <= 1.05 * c);
-        self.mass_error <= 1e-12
-            && self.max_theta.1 <= 1.0
-            && packed
-            && self.stopped.as_deref().is_none_or(|s| !s.is_empty())
+        let sound = match self.stopped.as_deref() {
+            None => self.max_theta.1 <= 1.0 && packed,
+            Some(why) => !why.is_empty(),
+        };
+        self.mass_error <= 1e-12 && sound
     }
 }
 

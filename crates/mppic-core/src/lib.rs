@@ -14,4 +14,5 @@ pub mod simulation;
 
 pub use simulation::{
     ParticleForces, Simulation, SimulationError, Snapshot, StageTimes, StepDiagnostics,
+    OVERPACK_FACTOR, OVERPACK_STEPS,
 };

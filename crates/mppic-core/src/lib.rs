@@ -14,5 +14,4 @@ pub mod simulation;
 
 pub use simulation::{
     ParticleForces, Simulation, SimulationError, Snapshot, StageTimes, StepDiagnostics,
-    OVERPACK_FACTOR, OVERPACK_STEPS,
 };

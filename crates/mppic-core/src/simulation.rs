@@ -53,15 +53,6 @@ use rayon::prelude::*;
 use crate::case::{CaseFile, FeedVelocity};
 use crate::reaction::{Reaction, ReactionBook, PAST_THE_BOX};
 
-/// Consecutive overpacked steps after which a run stops with
-/// [`SimulationError::Overpacked`].
-pub const OVERPACK_STEPS: u32 = 20;
-
-/// A cell is overpacked above this many times close pack (or at θp ≥ 1,
-/// no room for the fluid, whichever is lower; θp ≥ 1 without a stress
-/// model). Problems A and C and the fluidized bed stay within 1.10 θcp.
-pub const OVERPACK_FACTOR: f64 = 1.2;
-
 /// Parcels per rayon task in the per-parcel passes.
 const CHUNK: usize = 2048;
 
@@ -83,15 +74,14 @@ pub enum SimulationError {
         /// Where (cell or parcel).
         location: String,
     },
-    /// A cell has been overpacked (θp above [`OVERPACK_FACTOR`] θcp, or
-    /// θp ≥ 1 where the fluid has no room left) for more than
-    /// [`OVERPACK_STEPS`] steps in a row: the particle stress did not hold
+    /// A cell holds more particle volume than the cell (θp ≥ 1, so θf ≤ 0):
+    /// no room is left for the fluid, and the particle stress did not hold
     /// close pack at this time step.
     #[error(
-        "step {step} (t = {time:.6} s): cell {cell:?} is overpacked (θp = {volume_fraction:.4}, \
-         above {limit}), and cells have been for more than {OVERPACK_STEPS} steps in a row; {hint}"
+        "step {step} (t = {time:.6} s): cell {cell:?} is overfilled with particles \
+         (θp = {volume_fraction:.4}, so θf ≤ 0{close_pack}); {hint}"
     )]
-    Overpacked {
+    Overfilled {
         /// Step number.
         step: u64,
         /// Simulated time (s).
@@ -100,8 +90,8 @@ pub enum SimulationError {
         cell: [usize; 3],
         /// Its θp.
         volume_fraction: f64,
-        /// The limit, in words ("1.2 × close pack 0.6 = 0.72").
-        limit: String,
+        /// ", close pack 0.6" when the case has a stress model, else "".
+        close_pack: String,
         /// What to change.
         hint: &'static str,
     },
@@ -152,10 +142,6 @@ pub struct StepDiagnostics {
     pub outer_iterations: usize,
     /// Whether the fluid solve converged.
     pub converged: bool,
-    /// Consecutive steps, up to and including this one, that ended with a
-    /// cell overpacked (see [`OVERPACK_FACTOR`]); 0 when no cell is. The run stops with
-    /// [`SimulationError::Overpacked`] past [`OVERPACK_STEPS`].
-    pub overpacked_steps: u32,
     /// Parcels fed this step.
     pub injected: usize,
     /// Parcels that left this step.
@@ -318,8 +304,6 @@ pub struct Simulation {
     dt: f64,
     gravity: DVec3,
     last: StepDiagnostics,
-    /// Consecutive steps that ended with a cell overpacked.
-    overpacked_steps: u32,
 }
 
 impl Simulation {
@@ -451,7 +435,6 @@ impl Simulation {
             sorter: CellSort::new(),
             step: 0,
             last: StepDiagnostics::default(),
-            overpacked_steps: 0,
             case,
             grid,
             boundary,
@@ -1076,30 +1059,17 @@ impl Simulation {
         diag.stages = stages;
         diag.particle_forces = particle_forces;
         diag.wall_seconds = started.elapsed().as_secs_f64();
-        self.overpacked_steps = if diag.max_volume_fraction >= self.overpack_limit() {
-            self.overpacked_steps + 1
-        } else {
-            0
-        };
-        diag.overpacked_steps = self.overpacked_steps;
         self.last = diag;
         self.check_finite()?;
-        self.check_overpacked()?;
+        self.check_overfilled()?;
         Ok(diag)
     }
 
-    /// θp above which a cell counts as overpacked ([`OVERPACK_FACTOR`]).
-    pub fn overpack_limit(&self) -> f64 {
-        self.stress
-            .as_ref()
-            .map_or(1.0, |s| (OVERPACK_FACTOR * s.stage.close_pack).min(1.0))
-    }
-
-    /// Stop when cells have been overpacked for more than
-    /// [`OVERPACK_STEPS`] steps in a row. A shorter excursion, which the
-    /// stress undoes, is reported in the diagnostics and left to go on.
-    fn check_overpacked(&self) -> Result<(), SimulationError> {
-        if self.overpacked_steps <= OVERPACK_STEPS {
+    /// Stop at the first step that leaves a cell overfilled (θp ≥ 1): the
+    /// fluid has no volume left there, and every later step would run on a
+    /// floored θf.
+    fn check_overfilled(&self) -> Result<(), SimulationError> {
+        if self.last.max_volume_fraction < 1.0 {
             return Ok(());
         }
         let theta = self.theta_p.as_slice();
@@ -1108,33 +1078,24 @@ impl Simulation {
             .enumerate()
             .max_by(|a, b| a.1.total_cmp(b.1))
             .expect("a grid has cells");
-        let (limit, hint) = match &self.stress {
-            Some(s) if OVERPACK_FACTOR * s.stage.close_pack < 1.0 => (
-                format!(
-                    "{OVERPACK_FACTOR} × close pack {} = {:.4}",
-                    s.stage.close_pack,
-                    self.overpack_limit()
-                ),
-                "the particle stress did not hold close pack: reduce time.step (or the \
-                 inflow), or start below close pack; the limiter can only stop parcels, \
-                 not push them out of a packed cell, unless stress.limiter.restitution > 0",
-            ),
-            Some(_) => (
-                "1 (no room for the fluid)".into(),
-                "reduce time.step (or the inflow), or start below close pack",
+        let (close_pack, hint) = match &self.stress {
+            Some(s) => (
+                format!(", close pack {}", s.stage.close_pack),
+                "the particle stress could not stop the parcels within one step: \
+                 reduce time.step (or the inflow), or start below close pack",
             ),
             None => (
-                "1 (no room for the fluid)".into(),
+                String::new(),
                 "the case has no particle stress model, so nothing keeps parcels \
                  apart: add stress (see docs/case-files.md)",
             ),
         };
-        Err(SimulationError::Overpacked {
+        Err(SimulationError::Overfilled {
             step: self.step,
             time: self.time,
             cell: self.grid.cell_ijk(cell),
             volume_fraction,
-            limit,
+            close_pack,
             hint,
         })
     }

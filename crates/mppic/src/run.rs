@@ -37,8 +37,6 @@ pub struct RunSummary {
     pub last: StepDiagnostics,
     /// Steps whose fluid solve did not converge.
     pub unconverged_steps: u64,
-    /// Times a cell became overpacked after a step without one.
-    pub overpacked_episodes: u64,
 }
 
 /// How a run ended.
@@ -99,20 +97,6 @@ pub fn run_case(
         parcel_steps += diag.parcels as f64;
         summary.max_volume_fraction = summary.max_volume_fraction.max(diag.max_volume_fraction);
         summary.worst_continuity = summary.worst_continuity.max(diag.continuity_residual);
-        if diag.overpacked_steps == 1 {
-            summary.overpacked_episodes += 1;
-            if summary.overpacked_episodes == 1 {
-                bar.println(format!(
-                    "warning: step {} (t = {:.6} s): a cell is overpacked (θp {:.4} ≥ {:.4}); \
-                     the run stops if that lasts more than {} steps",
-                    diag.step,
-                    diag.time,
-                    diag.max_volume_fraction,
-                    sim.overpack_limit(),
-                    mppic_core::OVERPACK_STEPS
-                ));
-            }
-        }
         if !diag.converged {
             summary.unconverged_steps += 1;
             if summary.unconverged_steps == 1 {

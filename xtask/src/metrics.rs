@@ -196,6 +196,30 @@ pub fn mixing_half_width(profile: &[f64], positions: &[f64], theta0: f64) -> Opt
     Some(0.5 * (positions[hi] - positions[lo]))
 }
 
+/// The same half width over the mixing zone connected to the interface
+/// only: from the first z with c ≥ 0.5, down while c ≥ 0.05 and up while
+/// c ≤ 0.95. On a profile that rises monotonically this is
+/// [`mixing_half_width`]; where a layer apart from the zone (the one under
+/// the lid) dips below 0.95 it is not taken for the zone's edge. Reported
+/// beside problem B's check, not a check.
+pub fn connected_half_width(profile: &[f64], positions: &[f64], theta0: f64) -> Option<f64> {
+    let c: Vec<f64> = profile.iter().map(|p| p / theta0).collect();
+    let mid = c.iter().position(|&v| v >= 0.5)?;
+    let mut lo = mid;
+    while lo > 0 && c[lo - 1] >= 0.05 {
+        lo -= 1;
+    }
+    let mut hi = mid;
+    while hi + 1 < c.len() && c[hi + 1] <= 0.95 {
+        hi += 1;
+    }
+    if c[mid] > 0.95 && (mid == 0 || c[mid - 1] < 0.05) {
+        // A sharp step: no cell inside the zone.
+        return Some(0.0);
+    }
+    Some(0.5 * (positions[hi] - positions[lo]))
+}
+
 /// Least-squares line y = a + b t: (a, b, R²).
 pub fn fit_line(t: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
     let n = t.len();
@@ -276,6 +300,26 @@ mod reference_tests {
         let slab = |x: f64| if (0.3..0.7).contains(&x) { 0.2 } else { 0.0 };
         let e = relative_l1(|x| slab(x - 0.02), slab, 0.0, 1.0, 100_000);
         assert!((e - 0.1).abs() < 1e-3, "{e}");
+    }
+
+    #[test]
+    fn connected_zone_ignores_a_thin_layer_under_the_lid() {
+        let z: Vec<f64> = (0..10).map(|i| i as f64 + 0.5).collect();
+        // A monotone ramp: both metrics agree.
+        let ramp = [0.0, 0.0, 0.02, 0.06, 0.1, 0.19, 0.2, 0.2, 0.2, 0.2];
+        let (a, b) = (
+            mixing_half_width(&ramp, &z, 0.2).unwrap(),
+            connected_half_width(&ramp, &z, 0.2).unwrap(),
+        );
+        assert_eq!(a, b);
+        // c = 0.1 at z = 2.5 up to c = 0.95 at z = 5.5.
+        assert_eq!(b, 0.5 * (5.5 - 2.5));
+        // The same with the top layer thinned to c = 0.9: the literal metric
+        // jumps to the lid (z = 9.5), the connected zone does not.
+        let mut lid = ramp;
+        lid[9] = 0.18;
+        assert_eq!(mixing_half_width(&lid, &z, 0.2).unwrap(), 0.5 * (9.5 - 2.5));
+        assert_eq!(connected_half_width(&lid, &z, 0.2).unwrap(), b);
     }
 
     #[test]

@@ -354,6 +354,7 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
     let cell = sim.grid().spacing()[2];
     let half_height = 0.5 * sim.grid().extent()[2];
     let (mut times, mut widths) = (Vec::new(), Vec::new());
+    let (mut connected_times, mut connected) = (Vec::new(), Vec::new());
     let mut stop = false;
     let dt = sim.dt();
     let steps = ((end - sim.time()) / dt).round() as u64;
@@ -376,12 +377,19 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
                 c.join(" ")
             );
         }
+        // Past the fit windows the layer feels the walls: stop there.
+        let mut past = [true, true];
+        if let Some(h) = metrics::connected_half_width(&p, &z, 0.2) {
+            connected_times.push(sim.time());
+            connected.push(h);
+            past[0] = h > 0.75 * half_height;
+        }
         if let Some(h) = metrics::mixing_half_width(&p, &z, 0.2) {
             times.push(sim.time());
             widths.push(h);
-            // Past the fit window the layer feels the walls: stop there.
-            stop = h > 0.75 * half_height;
+            past[1] = h > 0.75 * half_height;
         }
+        stop = past == [true, true];
     }
     let seconds = started.elapsed().as_secs_f64();
     let t_end = times.last().copied().unwrap_or(end);
@@ -404,6 +412,16 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
                 points: times.iter().copied().zip(widths.iter().copied()).collect(),
                 line: true,
                 colour: 0,
+            },
+            plots::Curve {
+                label: "mppic, zone connected to the interface".into(),
+                points: connected_times
+                    .iter()
+                    .copied()
+                    .zip(connected.iter().copied())
+                    .collect(),
+                line: true,
+                colour: 3,
             },
             plots::Curve {
                 label: "α = 0.05".into(),
@@ -456,6 +474,19 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
             ));
         }
     }
+    // Reported, not checked: the same fit over the zone connected to the
+    // interface, which a thinned layer under the lid does not extend.
+    rows.push(row(
+        &label,
+        "α of the zone connected to the interface",
+        match metrics::fit_alpha(&connected_times, &connected, atwood, g, cell, half_height) {
+            Some((alpha, r2, n)) => format!("{alpha:.4} (R² {r2:.3}, {n} samples)"),
+            None => "no fit window".into(),
+        },
+        "reported",
+        seconds,
+        true,
+    ));
     finite_and_mass(&label, &sim, &outcome, seconds, &mut rows);
     rows
 }

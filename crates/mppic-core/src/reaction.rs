@@ -66,6 +66,29 @@ impl Reaction {
     }
 }
 
+/// The parcels a reaction lands on, and where they are: the grid, the
+/// parcels after the move and the sort by cell.
+struct Landing<'a> {
+    grid: &'a Grid,
+    sorter: &'a CellSort,
+    parcels: &'a mut Parcels,
+    species: &'a [Species],
+}
+
+impl Landing<'_> {
+    /// [`share_impulse`] over the parcels of `cell`.
+    fn share(&mut self, cell: usize, mass: f64, impulse: DVec3, limit: DVec3) -> DVec3 {
+        share_impulse(
+            self.parcels,
+            self.species,
+            self.sorter.cell_range(cell),
+            mass,
+            impulse,
+            limit,
+        )
+    }
+}
+
 /// Six per-direction sums for every cell: slot `2 a + 1` is what travels
 /// toward the upper side along axis `a`, slot `2 a` toward the lower side.
 type Slots = Vec<[f64; 6]>;
@@ -156,16 +179,22 @@ impl ReactionBook {
         for slots in &mut self.pressing {
             *slots = [0.0; 6];
         }
+        let mut at = Landing {
+            grid,
+            sorter,
+            parcels,
+            species,
+        };
         for cell in 0..cells {
-            self.absorb(grid, sorter, parcels, species, cell, chain, &mut out);
+            self.absorb(&mut at, cell, chain, &mut out);
         }
         if chain {
             // Returns of what travelled upward go back down: falling index.
             for cell in (0..cells).rev() {
-                self.unwind(grid, sorter, parcels, species, cell, true, &mut out);
+                self.unwind(&mut at, cell, true, &mut out);
             }
             for cell in 0..cells {
-                self.unwind(grid, sorter, parcels, species, cell, false, &mut out);
+                self.unwind(&mut at, cell, false, &mut out);
             }
         }
         out
@@ -221,17 +250,7 @@ impl ReactionBook {
 
     /// Give `cell` what reached it, within the strikers' speed bound; with
     /// `chain`, send the rest back toward where it came from.
-    #[allow(clippy::too_many_arguments)]
-    fn absorb(
-        &mut self,
-        grid: &Grid,
-        sorter: &CellSort,
-        parcels: &mut Parcels,
-        species: &[Species],
-        cell: usize,
-        chain: bool,
-        out: &mut ReactionOutcome,
-    ) {
+    fn absorb(&mut self, at: &mut Landing, cell: usize, chain: bool, out: &mut ReactionOutcome) {
         let slots = self.impulse[cell];
         if slots == [0.0; 6] {
             return;
@@ -240,12 +259,11 @@ impl ReactionBook {
         let donor_mass = per_axis(&self.donor_mass[cell]);
         let donor_momentum = per_axis(&self.donor_momentum[cell]);
         let mass = self.cell_mass[cell];
-        let range = sorter.cell_range(cell);
         let mut taken = DVec3::ZERO;
         if mass > 0.0 {
             let mut momentum = DVec3::ZERO;
-            for n in range.clone() {
-                momentum += parcels.parcel_mass(n, species) * parcels.velocity[n];
+            for n in at.sorter.cell_range(cell) {
+                momentum += at.parcels.parcel_mass(n, at.species) * at.parcels.velocity[n];
             }
             for a in 0..3 {
                 if j[a] == 0.0 || donor_mass[a] <= 0.0 {
@@ -260,10 +278,10 @@ impl ReactionBook {
             }
         }
         let limit = donor_momentum / donor_mass.max(DVec3::splat(f64::MIN_POSITIVE));
-        let pushed = share_impulse(parcels, species, range, mass, taken, limit);
+        let pushed = at.share(cell, mass, taken, limit);
         out.given += pushed;
         let left = j - pushed;
-        let ijk = grid.cell_ijk(cell);
+        let ijk = at.grid.cell_ijk(cell);
         for a in 0..3 {
             if left[a] == 0.0 {
                 continue;
@@ -281,7 +299,7 @@ impl ReactionBook {
                 if share == 0.0 {
                     continue;
                 }
-                match grid.neighbour(ijk, Axis::ALL[a], !upper) {
+                match at.grid.neighbour(ijk, Axis::ALL[a], !upper) {
                     Some(home) => {
                         self.returned[home][slot] += share * left[a];
                         self.returned_mass[home][slot] += self.donor_mass[cell][slot];
@@ -299,17 +317,7 @@ impl ReactionBook {
     /// Give `cell` the returns that reached it (travelling against the
     /// `upper` slot's direction), within the strikers' speed; pass the rest
     /// on back.
-    #[allow(clippy::too_many_arguments)]
-    fn unwind(
-        &mut self,
-        grid: &Grid,
-        sorter: &CellSort,
-        parcels: &mut Parcels,
-        species: &[Species],
-        cell: usize,
-        upper: bool,
-        out: &mut ReactionOutcome,
-    ) {
+    fn unwind(&mut self, at: &mut Landing, cell: usize, upper: bool, out: &mut ReactionOutcome) {
         for a in 0..3 {
             let slot = 2 * a + upper as usize;
             let back = self.returned[cell][slot];
@@ -327,20 +335,16 @@ impl ReactionBook {
             impulse[a] = back;
             let mut limit = DVec3::ZERO;
             limit[a] = dp / dm.max(f64::MIN_POSITIVE);
-            let pushed = share_impulse(
-                parcels,
-                species,
-                sorter.cell_range(cell),
-                self.cell_mass[cell],
-                impulse,
-                limit,
-            )[a];
+            let pushed = at.share(cell, self.cell_mass[cell], impulse, limit)[a];
             out.given[a] += pushed;
             let rest = back - pushed;
             if rest == 0.0 {
                 continue;
             }
-            match grid.neighbour(grid.cell_ijk(cell), Axis::ALL[a], !upper) {
+            match at
+                .grid
+                .neighbour(at.grid.cell_ijk(cell), Axis::ALL[a], !upper)
+            {
                 Some(next) => {
                     self.returned[next][slot] += rest;
                     self.returned_mass[next][slot] += dm;

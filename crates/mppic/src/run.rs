@@ -90,6 +90,11 @@ pub fn run_case(
         let diag = match sim.step() {
             Ok(d) => d,
             Err(e) => {
+                // The failed step's own state (an overfilled cell, say) is
+                // in the last diagnostics: the summary reports it too.
+                summary.max_volume_fraction = summary
+                    .max_volume_fraction
+                    .max(sim.last_diagnostics().max_volume_fraction);
                 how = RunEnd::Failed(e);
                 break;
             }

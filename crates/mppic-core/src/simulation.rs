@@ -142,6 +142,8 @@ pub struct StepDiagnostics {
     pub outer_iterations: usize,
     /// Whether the fluid solve converged.
     pub converged: bool,
+    /// [`Simulation::volume_mismatch`] after this step (θp per step).
+    pub volume_mismatch: f64,
     /// Parcels fed this step.
     pub injected: usize,
     /// Parcels that left this step.
@@ -288,6 +290,10 @@ pub struct Simulation {
     /// Interleaved flux sums per face set (scratch of `map_coupling`).
     flux_sums: [Vec<f64>; 3],
     theta_p: CellField,
+    /// θp at the start of the last step, for [`Simulation::volume_mismatch`].
+    theta_before: Vec<f64>,
+    /// Whether a step has run since the start or the last restore.
+    stepped: bool,
     drag: Vec<f64>,
     outcome: Vec<MoveOutcome>,
     /// Per-chunk force sums and contact reactions of `update_parcels`,
@@ -427,6 +433,8 @@ impl Simulation {
             hat_sums: Default::default(),
             flux_sums: Default::default(),
             theta_p: CellField::zeros(&grid),
+            theta_before: vec![0.0; grid.cell_count()],
+            stepped: false,
             layer_offsets: vec![0; grid.n(Axis::Z) + 1],
             drag: Vec::new(),
             outcome: Vec::new(),
@@ -560,6 +568,7 @@ impl Simulation {
         }
         self.sort_and_map();
         self.last = self.diagnostics_now();
+        self.stepped = false;
         Ok(())
     }
 
@@ -1003,6 +1012,7 @@ impl Simulation {
             *slot = (now - clock).as_secs_f64();
             clock = now;
         };
+        self.theta_before.copy_from_slice(self.theta_p.as_slice());
         self.compute_drag();
         lap(&mut stages.drag);
         self.map_coupling();
@@ -1059,10 +1069,41 @@ impl Simulation {
         diag.stages = stages;
         diag.particle_forces = particle_forces;
         diag.wall_seconds = started.elapsed().as_secs_f64();
+        self.stepped = true;
+        diag.volume_mismatch = self.volume_mismatch().0;
         self.last = diag;
         self.check_finite()?;
         self.check_overfilled()?;
         Ok(diag)
+    }
+
+    /// The largest mismatch, over the cells, between what the last step did
+    /// to θp and what its pressure equation assumed (dimensionless, θp per
+    /// step), and the cell: |θp^{n+1} − θpⁿ + Δt/Ω · Q_p| with Q_p the
+    /// particle volume flow out of the cell at the drag-only velocity u*
+    /// ([`FluidSolver::particle_outflow`]). The particle stress, the limiter,
+    /// the contact reactions, walls, openings and injection all move
+    /// particle volume the pressure equation did not see; the gas makes up
+    /// the difference in the next step. Zero before the first step after
+    /// the start or a restore.
+    pub fn volume_mismatch(&self) -> (f64, [usize; 3]) {
+        if !self.stepped {
+            return (0.0, [0; 3]);
+        }
+        let scale = self.dt / self.grid.cell_volume();
+        let (cell, worst) = self
+            .theta_p
+            .as_slice()
+            .iter()
+            .zip(&self.theta_before)
+            .zip(self.fluid.particle_outflow())
+            .map(|((new, old), q)| (new - old + scale * q).abs())
+            .enumerate()
+            .fold(
+                (0, 0.0f64),
+                |best, (c, m)| if m > best.1 { (c, m) } else { best },
+            );
+        (worst, self.grid.cell_ijk(cell))
     }
 
     /// Stop at the first step that leaves a cell overfilled (θp ≥ 1): the

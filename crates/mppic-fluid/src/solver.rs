@@ -352,6 +352,9 @@ pub struct FluidSolver {
     pinned: bool,
     pressure: PressureSystem,
     div: Vec<f64>,
+    /// Particle volume flow out of every cell at the end of the step (m³/s):
+    /// the part of `div` the particle flux carries (drag-only velocity u*).
+    particle_div: Vec<f64>,
     rhs_p: Vec<f64>,
     p_corr: Vec<f64>,
 }
@@ -429,6 +432,7 @@ impl FluidSolver {
             pinned,
             pressure,
             div: vec![0.0; n],
+            particle_div: vec![0.0; n],
             rhs_p: vec![0.0; n],
             p_corr: vec![0.0; n],
         })
@@ -575,6 +579,7 @@ impl FluidSolver {
         }
         // Final continuity and the pressure gradient on every face.
         self.divergence(&views, state);
+        self.particle_divergence(&views, state);
         let scale = dt / self.cell_volume;
         report.continuity_residual = self.div.iter().fold(0.0f64, |m, d| m.max(d.abs())) * scale;
         for a in 0..3 {
@@ -660,6 +665,45 @@ impl FluidSolver {
                 }
             }
         }
+    }
+
+    /// Particle volume flow out of every cell (m³/s) into
+    /// `self.particle_div`: the particle part of the face flux of
+    /// `../shared/FORMULATION.md`, q + δ u_f − e ∇p, with the current
+    /// velocities and gradients. Fixed faces (walls, velocity inlets) carry
+    /// no particle flux.
+    fn particle_divergence(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
+        self.particle_div.fill(0.0);
+        for a in 0..3 {
+            let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
+            let set = &self.sets[a];
+            let cv = &views[a];
+            let inv_h = 1.0 / set.h;
+            for idx in 0..set.len() {
+                if set.kind[idx] == NodeKind::Fixed {
+                    continue;
+                }
+                let q = (cv.flux_explicit[idx] + cv.flux_drag[idx] * u[idx]
+                    - cv.flux_pressure[idx] * set.grad[idx])
+                    * inv_h;
+                let [lo, up] = set.cells[idx];
+                if lo != usize::MAX {
+                    self.particle_div[lo] += q;
+                }
+                if up != usize::MAX {
+                    self.particle_div[up] -= q;
+                }
+            }
+        }
+    }
+
+    /// The particle volume flow out of every cell (m³/s) that the last
+    /// step's pressure equation assumed: parcels moving with the drag-only
+    /// velocity u* of Eq. (28). The particle stress, the limiter and the
+    /// contact reactions then move them differently; comparing this with
+    /// the change of the mapped θp measures that mismatch.
+    pub fn particle_outflow(&self) -> &[f64] {
+        &self.particle_div
     }
 
     /// Face coefficients K_ζ/h of the 7-point pressure-correction operator.

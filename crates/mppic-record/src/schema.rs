@@ -100,6 +100,7 @@ pub fn diagnostics_schema() -> Value {
             "mass_out": num("particle mass that left since the start [kg]"),
             "max_volume_fraction": num("largest particle volume fraction θp [-]"),
             "continuity_residual": num("largest fluid continuity residual"),
+            "volume_mismatch": num("largest θp change the pressure equation missed [-]"),
             "max_velocity": num("largest fluid or particle speed [m/s]"),
             "courant": num("largest Courant number [-]"),
             "pressure_iterations": int("pressure solver iterations"),
@@ -108,7 +109,8 @@ pub fn diagnostics_schema() -> Value {
             "converged": {"type": "boolean", "description": "whether the step's solvers converged"},
             "wall_seconds": num("wall-clock time of the step [s]"),
         }),
-        &[],
+        // Absent in recordings made before it existed (read as 0).
+        &["volume_mismatch"],
     )
 }
 

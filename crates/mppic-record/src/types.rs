@@ -69,6 +69,11 @@ pub struct StepDiagnostics {
     /// Largest fluid continuity residual over the cells (units of the solver's residual).
     #[serde(with = "crate::json::f64")]
     pub continuity_residual: f64,
+    /// Largest mismatch over the cells between the step's change of θp and
+    /// the particle flux its pressure equation assumed (θp per step;
+    /// absent, read as 0, in recordings made before it existed).
+    #[serde(default, with = "crate::json::f64")]
+    pub volume_mismatch: f64,
     /// Largest fluid or particle speed, in m/s.
     #[serde(with = "crate::json::f64")]
     pub max_velocity: f64,

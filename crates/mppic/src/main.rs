@@ -303,7 +303,7 @@ fn main() -> ExitCode {
                 }
             };
             println!(
-                "{} steps in {:.2} s ({:.3e} parcel-steps/s, {:.0} ns per parcel-step); {} parcels; mass imbalance {:.3e} kg; largest θp {:.4}; worst continuity residual {:.3e}; {} unconverged steps",
+                "{} steps in {:.2} s ({:.3e} parcel-steps/s, {:.0} ns per parcel-step); {} parcels; mass imbalance {:.3e} kg; largest θp {:.4}; worst continuity residual {:.3e}; worst volume mismatch {:.2e}; {} unconverged steps",
                 s.steps,
                 s.wall_seconds,
                 s.parcel_steps_per_second,
@@ -312,6 +312,7 @@ fn main() -> ExitCode {
                 s.mass_imbalance,
                 s.max_volume_fraction,
                 s.worst_continuity,
+                s.worst_volume_mismatch,
                 s.unconverged_steps
             );
             println!("recording: {} ({frames} frames)", path.display());

@@ -114,6 +114,7 @@ pub fn to_record(d: &StepDiagnostics) -> mppic_record::StepDiagnostics {
         mass_out: d.mass_out,
         max_volume_fraction: d.max_volume_fraction,
         continuity_residual: d.continuity_residual,
+        volume_mismatch: d.volume_mismatch,
         max_velocity: d.max_fluid_velocity.max(d.max_parcel_velocity),
         courant: d.courant,
         pressure_iterations: d.pressure_iterations,

@@ -31,6 +31,9 @@ pub struct RunSummary {
     pub max_volume_fraction: f64,
     /// Worst continuity residual over the run.
     pub worst_continuity: f64,
+    /// Largest per-step volume mismatch (θp per step; see
+    /// `mppic_core::Simulation::volume_mismatch`).
+    pub worst_volume_mismatch: f64,
     /// Final mass imbalance (kg).
     pub mass_imbalance: f64,
     /// Final diagnostics.
@@ -102,6 +105,7 @@ pub fn run_case(
         parcel_steps += diag.parcels as f64;
         summary.max_volume_fraction = summary.max_volume_fraction.max(diag.max_volume_fraction);
         summary.worst_continuity = summary.worst_continuity.max(diag.continuity_residual);
+        summary.worst_volume_mismatch = summary.worst_volume_mismatch.max(diag.volume_mismatch);
         if !diag.converged {
             summary.unconverged_steps += 1;
             if summary.unconverged_steps == 1 {

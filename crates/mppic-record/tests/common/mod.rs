@@ -30,6 +30,7 @@ pub fn diagnostics(step: u64, dt: f64) -> StepDiagnostics {
         mass_out: 0.0,
         max_volume_fraction: 0.3 + 0.01 * s.sin(),
         continuity_residual: 1e-9 / (1.0 + s),
+        volume_mismatch: 1e-3 * s.cos().abs(),
         max_velocity: 0.1 * s,
         courant: 0.01 * s,
         pressure_iterations: 10 + step as usize % 7,

@@ -158,6 +158,7 @@ fn cut_off_files_read_up_to_the_last_complete_chunk() {
     let (diags, frames) = write_run(&path, 6, 10);
     let full = std::fs::read(&path).unwrap();
     let mut last_frames = 0;
+    let (mut first_with_metadata, mut first_with_frame) = (None, None);
     let mut cuts: Vec<usize> = (0..full.len()).step_by(97).collect();
     cuts.extend([1, 7, 8, 9, 16, 17, full.len() - 1, full.len() - 8]);
     cuts.sort();
@@ -168,6 +169,9 @@ fn cut_off_files_read_up_to_the_last_complete_chunk() {
         assert_eq!(r.mode(), ReadMode::Streaming);
         let n = r.frame_count();
         assert!(n >= last_frames, "frames went down at cut {cut}");
+        if n > 0 && first_with_frame.is_none() {
+            first_with_frame = Some(cut);
+        }
         last_frames = n;
         // What is there is exactly what was written.
         assert_eq!(r.diagnostics(), &diags[..r.diagnostics().len()]);
@@ -177,8 +181,11 @@ fn cut_off_files_read_up_to_the_last_complete_chunk() {
         if let Some(m) = r.metadata() {
             assert_eq!(m, &common::metadata(CELLS));
         }
-        if cut > 2000 {
-            assert!(r.metadata().is_some(), "cut {cut}");
+        // The metadata, written with the header, stays readable once it is.
+        match (r.metadata().is_some(), first_with_metadata) {
+            (true, None) => first_with_metadata = Some(cut),
+            (false, Some(first)) => panic!("metadata lost at cut {cut} (there from {first})"),
+            _ => {}
         }
         if let Some(t) = r.truncation() {
             assert!(t.valid_bytes <= cut as u64);
@@ -187,6 +194,13 @@ fn cut_off_files_read_up_to_the_last_complete_chunk() {
     }
     // The whole data section minus the summary still gives every frame.
     assert_eq!(last_frames, frames.len());
+    // And the header (with the metadata) comes before the first frame.
+    let first = first_with_metadata.expect("the metadata is read from a cut file");
+    let framed = first_with_frame.expect("a cut file holds a frame");
+    assert!(
+        first <= framed,
+        "metadata from byte {first}, a frame from {framed}"
+    );
 }
 
 #[test]

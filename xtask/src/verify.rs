@@ -765,7 +765,8 @@ pub fn problem_d(size: Size) -> Vec<Row> {
     ));
     rows.push(row(
         label,
-        &format!("parcels in the box at {end} s"),
+        // At the end, or where the run stopped.
+        &format!("parcels in the box at {:.4} s", sim.time().min(end)),
         format!("{} (paper: 70,797 at 0.8 s)", sim.parcels().len()),
         "reported",
         seconds,

@@ -648,23 +648,13 @@ impl FluidSolver {
     /// Mixture volume flow out of every cell (m³/s) into `self.div`, with
     /// the current velocities and the gradients stored in the sets.
     fn divergence(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
-        self.div.fill(0.0);
-        for a in 0..3 {
-            let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
-            let set = &self.sets[a];
-            let cv = &views[a];
-            let inv_h = 1.0 / set.h;
-            for idx in 0..set.len() {
-                let q = set.mixture_flow(idx, u[idx], cv, inv_h);
-                let [lo, up] = set.cells[idx];
-                if lo != usize::MAX {
-                    self.div[lo] += q;
-                }
-                if up != usize::MAX {
-                    self.div[up] -= q;
-                }
-            }
-        }
+        outflow(
+            &self.sets,
+            views,
+            state,
+            &mut self.div,
+            FaceSet::mixture_flow,
+        );
     }
 
     /// Particle volume flow out of every cell (m³/s) into
@@ -673,28 +663,16 @@ impl FluidSolver {
     /// velocities and gradients. Fixed faces (walls, velocity inlets) carry
     /// no particle flux.
     fn particle_divergence(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
-        self.particle_div.fill(0.0);
-        for a in 0..3 {
-            let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
-            let set = &self.sets[a];
-            let cv = &views[a];
-            let inv_h = 1.0 / set.h;
-            for idx in 0..set.len() {
-                if set.kind[idx] == NodeKind::Fixed {
-                    continue;
-                }
-                let q = (cv.flux_explicit[idx] + cv.flux_drag[idx] * u[idx]
-                    - cv.flux_pressure[idx] * set.grad[idx])
-                    * inv_h;
-                let [lo, up] = set.cells[idx];
-                if lo != usize::MAX {
-                    self.particle_div[lo] += q;
-                }
-                if up != usize::MAX {
-                    self.particle_div[up] -= q;
-                }
-            }
-        }
+        outflow(
+            &self.sets,
+            views,
+            state,
+            &mut self.particle_div,
+            |set, idx, u, cv, inv_h| match set.kind[idx] {
+                NodeKind::Fixed => 0.0,
+                _ => set.particle_flow(idx, u, cv, inv_h),
+            },
+        );
     }
 
     /// The particle volume flow out of every cell (m³/s) that the last
@@ -770,6 +748,35 @@ impl FluidSolver {
     }
 }
 
+/// Volume flow out of every cell (m³/s) into `out`: `flow` through each node
+/// of the three face sets (along +axis), out of the cell below the node and
+/// into the cell above it.
+fn outflow(
+    sets: &[FaceSet; 3],
+    views: &[CouplingView<'_>; 3],
+    state: &FluidState,
+    out: &mut [f64],
+    flow: impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> f64,
+) {
+    out.fill(0.0);
+    for a in 0..3 {
+        let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
+        let set = &sets[a];
+        let cv = &views[a];
+        let inv_h = 1.0 / set.h;
+        for idx in 0..set.len() {
+            let q = flow(set, idx, u[idx], cv, inv_h);
+            let [lo, up] = set.cells[idx];
+            if lo != usize::MAX {
+                out[lo] += q;
+            }
+            if up != usize::MAX {
+                out[up] -= q;
+            }
+        }
+    }
+}
+
 impl FaceSet {
     /// Mixture volume flow (m³/s) along +axis through node `idx`.
     #[inline]
@@ -778,11 +785,17 @@ impl FaceSet {
             NodeKind::Fixed => self.fixed_flow[idx],
             _ => {
                 self.area * self.open[idx] * self.theta[idx] * u
-                    + (cv.flux_explicit[idx] + cv.flux_drag[idx] * u
-                        - cv.flux_pressure[idx] * self.grad[idx])
-                        * inv_h
+                    + self.particle_flow(idx, u, cv, inv_h)
             }
         }
+    }
+
+    /// The particle part of [`FaceSet::mixture_flow`] at a non-fixed node
+    /// (m³/s): (q + δ u − e ∇p)/h with the sums of the coupling.
+    #[inline]
+    fn particle_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {
+        (cv.flux_explicit[idx] + cv.flux_drag[idx] * u - cv.flux_pressure[idx] * self.grad[idx])
+            * inv_h
     }
 
     /// Matrix values, a_P, d and the pressure-free right-hand side

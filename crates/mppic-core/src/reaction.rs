@@ -103,14 +103,15 @@ pub struct ReactionBook {
     /// Σ donor mass × pre-contact velocity behind it (kg m/s).
     donor_momentum: Slots,
     /// Mass of the cell's own parcels stopped toward the next cell in the
-    /// slot's direction this step (kg).
+    /// slot's direction this step (kg); force chains only.
     pressing: Slots,
     /// Impulse on its way back toward the donors, in the slot it first
     /// travelled in (kg m/s), and the donors behind it.
     returned: Slots,
     returned_mass: Slots,
     returned_momentum: Slots,
-    /// Parcel mass per cell after the sort (kg).
+    /// Parcel mass per cell after the sort (kg); filled for force chains
+    /// only, which weigh the cells they pass through.
     cell_mass: Vec<f64>,
 }
 
@@ -148,7 +149,9 @@ impl ReactionBook {
         self.resize(cells);
         for x in reactions {
             let slot = x.slot();
-            self.pressing[x.home as usize][slot] += x.donor_mass;
+            if chain {
+                self.pressing[x.home as usize][slot] += x.donor_mass;
+            }
             if x.cell == PAST_THE_BOX {
                 continue;
             }
@@ -157,14 +160,15 @@ impl ReactionBook {
             self.donor_mass[c][slot] += x.donor_mass;
             self.donor_momentum[c][slot] += x.donor_mass * x.donor_velocity;
         }
-        for (cell, mass) in self.cell_mass.iter_mut().enumerate() {
-            *mass = sorter
-                .cell_range(cell)
-                .map(|n| parcels.parcel_mass(n, species))
-                .sum();
-        }
         let mut out = ReactionOutcome::default();
         if chain {
+            // Passing on and unwinding weigh every cell on the way.
+            for (cell, mass) in self.cell_mass.iter_mut().enumerate() {
+                *mass = sorter
+                    .cell_range(cell)
+                    .map(|n| parcels.parcel_mass(n, species))
+                    .sum();
+            }
             // Toward the upper side in rising cell index (an upper
             // neighbour always has the larger index), toward the lower side
             // in falling index: each cell has all it receives before it
@@ -175,9 +179,9 @@ impl ReactionBook {
             for cell in (0..cells).rev() {
                 self.pass_on(grid, cell, false, &mut out);
             }
-        }
-        for slots in &mut self.pressing {
-            *slots = [0.0; 6];
+            for slots in &mut self.pressing {
+                *slots = [0.0; 6];
+            }
         }
         let mut at = Landing {
             grid,
@@ -258,13 +262,14 @@ impl ReactionBook {
         let j = per_axis(&slots);
         let donor_mass = per_axis(&self.donor_mass[cell]);
         let donor_momentum = per_axis(&self.donor_momentum[cell]);
-        let mass = self.cell_mass[cell];
+        let (mut mass, mut momentum) = (0.0, DVec3::ZERO);
+        for n in at.sorter.cell_range(cell) {
+            let m = at.parcels.parcel_mass(n, at.species);
+            mass += m;
+            momentum += m * at.parcels.velocity[n];
+        }
         let mut taken = DVec3::ZERO;
         if mass > 0.0 {
-            let mut momentum = DVec3::ZERO;
-            for n in at.sorter.cell_range(cell) {
-                momentum += at.parcels.parcel_mass(n, at.species) * at.parcels.velocity[n];
-            }
             for a in 0..3 {
                 if j[a] == 0.0 || donor_mass[a] <= 0.0 {
                     continue;

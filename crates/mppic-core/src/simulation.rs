@@ -854,10 +854,13 @@ impl Simulation {
         if self.chunk_books.len() < chunks {
             self.chunk_books.resize(chunks, ChunkBook::default());
         }
-        let react = self
+        let reaction = self
             .stress
             .as_ref()
-            .is_some_and(|s| s.stage.limiter.reaction != ContactReaction::Discarded);
+            .map_or(ContactReaction::Discarded, |s| s.stage.limiter.reaction);
+        let react = reaction != ContactReaction::Discarded;
+        // Only force chains need to know who pressed on the boundary.
+        let mark_boundary = reaction == ContactReaction::ForceChain;
         let interp = &self.interp;
         let grid = &self.grid;
         let boundary = &self.boundary;
@@ -934,6 +937,9 @@ impl Simulation {
                             if target.is_none() {
                                 impulse.walls[a] += mass * j;
                                 impulse.stress[a] -= mass * j;
+                                if !mark_boundary {
+                                    continue;
+                                }
                             }
                             book.reactions.push(Reaction {
                                 // Past the box it only marks the cell as

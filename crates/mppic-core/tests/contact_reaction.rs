@@ -13,7 +13,7 @@
 //! third stays (7.0e−3): what a struck cell cannot take goes back to the
 //! cells behind it instead of being lost.
 
-use std::path::Path;
+mod common;
 
 use mppic_core::{CaseFile, Simulation};
 
@@ -33,19 +33,13 @@ fn case(reaction: &str) -> CaseFile {
                parcels: 2000, placement: UniformRandom(seed: 2), velocity: (0.0, 0.0, -0.5)),
     ],
     drag: Constant(coefficient: 0.0),
-    stress: Some(Stress(
-        model: HarrisCrighton((solid_pressure: 10.0, exponent: 3.0, close_pack: 0.6, epsilon: 1.0e-7)),
-        limiter: StressLimiter(restitution: 0.0, mean_velocity: Zero, reaction: {reaction}),
-        predictor: true,
-    )),
+    {stress}
     walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
     time: Time(step: 0.001, end: 0.1),
-)"#
+)"#,
+        stress = common::stress(reaction)
     );
-    let path = Path::new("slabs.ron");
-    let case = CaseFile::parse(&text, path).expect("parses");
-    case.validate(&text, path).expect("valid");
-    case
+    common::parse(&text, "slabs.ron")
 }
 
 /// (particle z-momentum after 80 steps (kg m/s), largest parcel speed seen (m/s)).

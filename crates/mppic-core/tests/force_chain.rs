@@ -7,38 +7,9 @@
 //! through the cells that are themselves pressing, to the floor, in the
 //! step they happen.
 
-use std::path::Path;
+mod common;
 
-use mppic_core::{CaseFile, Simulation};
-
-fn case(reaction: &str) -> CaseFile {
-    let text = format!(
-        r#"Case(
-    name: "resting-bed",
-    description: "a packed bed at rest on the floor",
-    domain: Domain(cells: (4, 4, 20), size: (0.04, 0.04, 0.20)),
-    gravity: (0.0, 0.0, -9.81),
-    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
-    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 2.5e-4))],
-    initial: [
-        Region(species: "sand", min: (0, 0, 0), max: (0.04, 0.04, 0.10), volume_fraction: 0.58,
-               parcels: 8000, placement: UniformRandom(seed: 3)),
-    ],
-    drag: Snider2001,
-    stress: Some(Stress(
-        model: HarrisCrighton((solid_pressure: 10.0, exponent: 3.0, close_pack: 0.6, epsilon: 1.0e-7)),
-        limiter: StressLimiter(restitution: 0.0, mean_velocity: Zero, reaction: {reaction}),
-        predictor: true,
-    )),
-    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
-    time: Time(step: 0.001, end: 1.0),
-)"#
-    );
-    let path = Path::new("resting-bed.ron");
-    let case = CaseFile::parse(&text, path).expect("parses");
-    case.validate(&text, path).expect("valid");
-    case
-}
+use mppic_core::Simulation;
 
 // Measured: rms 3.1e-2 m/s handed one cell on, 1.7e-3 chained; the floor
 // carries 2.16 of the bed's 2.28 N.
@@ -46,7 +17,7 @@ fn case(reaction: &str) -> CaseFile {
 /// (rms vertical parcel velocity over steps 300–400 (m/s), the floor's
 /// mean force on the parcels over those steps (N), the bed's weight (N)).
 fn run(reaction: &str) -> (f64, f64, f64) {
-    let mut sim = Simulation::new(case(reaction)).expect("sets up");
+    let mut sim = Simulation::new(common::resting_bed(&common::stress(reaction))).expect("sets up");
     let (mut sum_sq, mut samples, mut floor) = (0.0, 0usize, 0.0);
     for step in 0..400 {
         let d = sim.step().expect("steps");

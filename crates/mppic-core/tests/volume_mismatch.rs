@@ -6,42 +6,16 @@
 //! only the walls and the difference between the top-hat flux and the
 //! trilinear map remain). Zero before the first step and after a restore.
 
-use std::path::Path;
+mod common;
 
-use mppic_core::{CaseFile, Simulation};
+use mppic_core::Simulation;
 
-fn case(stress: bool) -> CaseFile {
-    let stress = if stress {
-        r#"stress: Some(Stress(
-        model: HarrisCrighton((solid_pressure: 10.0, exponent: 3.0, close_pack: 0.6, epsilon: 1.0e-7)),
-        limiter: StressLimiter(restitution: 0.0, mean_velocity: Zero),
-        predictor: true,
-    )),"#
+fn case(stress: bool) -> mppic_core::CaseFile {
+    common::resting_bed(&if stress {
+        common::stress("Discarded")
     } else {
-        ""
-    };
-    let text = format!(
-        r#"Case(
-    name: "packed-bed",
-    description: "a packed bed on the floor of a closed box",
-    domain: Domain(cells: (4, 4, 20), size: (0.04, 0.04, 0.20)),
-    gravity: (0.0, 0.0, -9.81),
-    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
-    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 2.5e-4))],
-    initial: [
-        Region(species: "sand", min: (0, 0, 0), max: (0.04, 0.04, 0.10), volume_fraction: 0.58,
-               parcels: 8000, placement: UniformRandom(seed: 3)),
-    ],
-    drag: Snider2001,
-    {stress}
-    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
-    time: Time(step: 0.001, end: 1.0),
-)"#
-    );
-    let path = Path::new("packed-bed.ron");
-    let case = CaseFile::parse(&text, path).expect("parses");
-    case.validate(&text, path).expect("valid");
-    case
+        String::new()
+    })
 }
 
 /// Largest per-step mismatch over steps 1–50.

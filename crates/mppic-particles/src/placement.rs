@@ -7,7 +7,13 @@
 //! particle-number size distribution is the species' one.
 //!
 //! - [`PlacementPattern::UniformRandom`]: N seeded uniform positions
-//!   (problems B and C).
+//!   (problems B and C). At N/cells parcels per cell the cell counts are
+//!   Poisson: at 30 per cell a bed seeded at θp 0.58 has cells from 0.4 to
+//!   0.8, a spread real sand (10⁶–10⁷ grains per cubic centimetre) never has.
+//! - [`PlacementPattern::StratifiedRandom`]: seeded uniform positions within
+//!   each cell the region covers, each cell holding its share of N by overlap
+//!   volume (largest-remainder rounding), so every cell starts at the target
+//!   θp to within one parcel (the fluidized bed).
 //! - [`PlacementPattern::Lattice`]: the same m_x × m_y × m_z lattice in
 //!   every cell of a cell-aligned region, so every y–z column (indeed every
 //!   cell) holds parcels at identical relative positions and problem A stays
@@ -47,6 +53,14 @@ impl BoxRegion {
 pub enum PlacementPattern {
     /// Seeded uniform random positions.
     UniformRandom {
+        /// RNG seed (ChaCha8).
+        seed: u64,
+    },
+    /// Seeded uniform random positions inside each cell the region covers,
+    /// the parcel count split over those cells by overlap volume (largest
+    /// remainder, ties to the lower cell index), so each cell starts at the
+    /// target θp within one parcel while positions stay random.
+    StratifiedRandom {
         /// RNG seed (ChaCha8).
         seed: u64,
     },
@@ -174,6 +188,21 @@ pub fn place(
                 parcels.push(DVec3::from_array(x), velocity, r, 0.0, placement.species);
             }
         }
+        PlacementPattern::StratifiedRandom { seed } => {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            realised = placement.parcel_count;
+            parcels.position.reserve(realised);
+            for (cell_min, cell_max, count) in stratified_counts(grid, &region, realised) {
+                for _ in 0..count {
+                    let mut x = [0.0; 3];
+                    for (a, xa) in x.iter_mut().enumerate() {
+                        *xa = rng.random_range(cell_min[a]..cell_max[a]);
+                    }
+                    let r = sp.radius.sample(&mut rng);
+                    parcels.push(DVec3::from_array(x), velocity, r, 0.0, placement.species);
+                }
+            }
+        }
         PlacementPattern::Lattice | PlacementPattern::LatticeOf { .. } => {
             let mut first = [0usize; 3];
             let mut cells = [0usize; 3];
@@ -276,6 +305,58 @@ pub fn place(
         cell_min: min,
         cell_max: max,
     })
+}
+
+/// The cells `region` overlaps, each as (overlap min, overlap max, parcels):
+/// `total` parcels split by overlap volume with largest-remainder rounding
+/// (ties to the lower cell index, so the split is deterministic). Cells whose
+/// overlap has no volume are left out.
+fn stratified_counts(
+    grid: &Grid,
+    region: &BoxRegion,
+    total: usize,
+) -> Vec<([f64; 3], [f64; 3], usize)> {
+    let (lo, h, n) = (grid.origin(), grid.spacing(), grid.cells());
+    // Each axis's cells as overlap intervals with the region (empty ones out).
+    let spans: Vec<Vec<(f64, f64)>> = (0..3)
+        .map(|a| {
+            (0..n[a])
+                .map(|i| {
+                    let c0 = lo[a] + i as f64 * h[a];
+                    (c0.max(region.min[a]), (c0 + h[a]).min(region.max[a]))
+                })
+                .filter(|s| s.1 > s.0)
+                .collect()
+        })
+        .collect();
+    let mut boxes = Vec::new();
+    for z in &spans[2] {
+        for y in &spans[1] {
+            for x in &spans[0] {
+                boxes.push(([x.0, y.0, z.0], [x.1, y.1, z.1]));
+            }
+        }
+    }
+    let volume = region.volume();
+    let shares: Vec<f64> = boxes
+        .iter()
+        .map(|(a, b)| total as f64 * (0..3).map(|d| b[d] - a[d]).product::<f64>() / volume)
+        .collect();
+    let mut counts: Vec<usize> = shares.iter().map(|s| s.floor() as usize).collect();
+    let left = total.saturating_sub(counts.iter().sum());
+    let mut order: Vec<usize> = (0..boxes.len()).collect();
+    // Largest remainder first; the stable sort keeps ties in cell order.
+    order.sort_by(|&p, &q| {
+        (shares[q] - shares[q].floor()).total_cmp(&(shares[p] - shares[p].floor()))
+    });
+    for &c in order.iter().take(left) {
+        counts[c] += 1;
+    }
+    boxes
+        .into_iter()
+        .zip(counts)
+        .map(|((a, b), c)| (a, b, c))
+        .collect()
 }
 
 /// The per-cell lattice for about `ideal` parcels per cell: over the counts
@@ -422,6 +503,88 @@ mod tests {
             report.cell_min > 0.05 && report.cell_max < 0.7,
             "{report:?}"
         );
+    }
+
+    #[test]
+    fn stratified_placement_fills_every_cell_alike() {
+        // The fluidized bed: 15 × 15 × 15 cells of the region, 100,000
+        // parcels, 29.63 per cell: every cell holds 29 or 30 (θp within
+        // one parcel, 1/30 ≈ 3.4 %, of the target), against a Poisson
+        // spread of ±18 % per cell for UniformRandom.
+        let grid = Grid::from_extent([15, 15, 50], [0.15, 0.15, 0.50], [0.0; 3]).unwrap();
+        let species = sand(2.5e-4, 2500.0);
+        let spec = |pattern| Placement {
+            region: BoxRegion {
+                min: [0.0; 3],
+                max: [0.15, 0.15, 0.15],
+            },
+            volume_fraction: 0.58,
+            parcel_count: 100_000,
+            species: 0,
+            velocity: [0.0; 3],
+            pattern,
+        };
+        let mut a = Parcels::new();
+        let report = place(
+            &grid,
+            &species,
+            &spec(PlacementPattern::StratifiedRandom { seed: 9 }),
+            &mut a,
+        )
+        .unwrap();
+        assert_eq!(report.parcels, 100_000);
+        let per_parcel = 0.58 * 0.15 * 0.15 * 0.15 / 100_000.0 / grid.cell_volume();
+        assert!((report.cell_mean - 0.58).abs() < 1e-9, "{report:?}");
+        assert!(
+            (report.cell_min - 29.0 * per_parcel).abs() < 1e-9
+                && (report.cell_max - 30.0 * per_parcel).abs() < 1e-9,
+            "{report:?}"
+        );
+        let mut b = Parcels::new();
+        let random = place(
+            &grid,
+            &species,
+            &spec(PlacementPattern::UniformRandom { seed: 9 }),
+            &mut b,
+        )
+        .unwrap();
+        assert!(random.cell_max - random.cell_min > 0.2, "{random:?}");
+        // Same seed, same parcels.
+        let mut c = Parcels::new();
+        place(
+            &grid,
+            &species,
+            &spec(PlacementPattern::StratifiedRandom { seed: 9 }),
+            &mut c,
+        )
+        .unwrap();
+        assert_eq!(a, c);
+    }
+
+    #[test]
+    fn stratified_counts_follow_overlap_volume() {
+        // A region ending half way through the last cell along x: that cell
+        // gets half a share; the total is exact.
+        let grid = Grid::from_extent([4, 1, 1], [4.0, 1.0, 1.0], [0.0; 3]).unwrap();
+        let region = BoxRegion {
+            min: [0.0; 3],
+            max: [3.5, 1.0, 1.0],
+        };
+        let counts: Vec<usize> = stratified_counts(&grid, &region, 7)
+            .iter()
+            .map(|c| c.2)
+            .collect();
+        assert_eq!(counts, vec![2, 2, 2, 1]);
+        let boxes = stratified_counts(&grid, &region, 7);
+        assert_eq!(boxes[3].0, [3.0, 0.0, 0.0]);
+        assert_eq!(boxes[3].1, [3.5, 1.0, 1.0]);
+        // 10 over 3.5 cells: shares 2.857 × 3 and 1.429; floors 2,2,2,1 and
+        // the three largest remainders (0.857 each) take the 3 left.
+        let counts: Vec<usize> = stratified_counts(&grid, &region, 10)
+            .iter()
+            .map(|c| c.2)
+            .collect();
+        assert_eq!(counts, vec![3, 3, 3, 1]);
     }
 
     #[test]

@@ -294,7 +294,9 @@ pub struct StepReport {
     /// max over cells of |Σ mixture volume flow out| Δt / Ω_cell (the
     /// volume-fraction error one step of it would make).
     pub continuity_residual: f64,
-    /// Relative residual of the last pressure solve.
+    /// Residual of the last pressure solve relative to the right-hand side
+    /// of the step's first correction (every correction is held to
+    /// `pressure.relative_tolerance` on that scale).
     pub pressure_residual: f64,
     /// Number of face nodes whose θf was clamped to
     /// [`FluidSettings::min_fluid_fraction`].

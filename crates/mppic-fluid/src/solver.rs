@@ -514,6 +514,10 @@ impl FluidSolver {
         };
         let mut all_solves_ok = pressure_ok;
         let blend = self.settings.convection_blend;
+        // ‖b‖ of the first pressure correction: every later correction is
+        // solved to the divergence the first one may leave (relative
+        // tolerance × this), not to its own, smaller, right-hand side.
+        let mut first_rhs_norm = f64::NAN;
         for outer in 1..=self.settings.outer_iterations.max(1) {
             report.outer_iterations = outer;
             // Momentum with the current pressure → u*.
@@ -532,12 +536,13 @@ impl FluidSolver {
                 *r = -d;
             }
             self.p_corr.fill(0.0);
+            let control =
+                correction_control(&self.settings.pressure, &self.rhs_p, &mut first_rhs_norm);
             let outcome: SolveOutcome =
-                self.pressure
-                    .solve(&self.rhs_p, &mut self.p_corr, &self.settings.pressure);
+                self.pressure.solve(&self.rhs_p, &mut self.p_corr, &control);
             report.pressure_iterations += outcome.iterations;
-            report.pressure_residual = if outcome.initial_residual > 0.0 {
-                outcome.residual / outcome.initial_residual
+            report.pressure_residual = if first_rhs_norm > 0.0 {
+                outcome.residual / first_rhs_norm
             } else {
                 0.0
             };
@@ -751,6 +756,41 @@ impl FluidSolver {
 /// Volume flow out of every cell (m³/s) into `out`: `flow` through each node
 /// of the three face sets (along +axis), out of the cell below the node and
 /// into the cell above it.
+/// The controls of one pressure-correction solve in the outer loop.
+///
+/// The first correction of a step (`first_rhs_norm` still NaN, set here to
+/// ‖b‖₂) is solved to `pressure` as given. A later correction's right-hand
+/// side is the divergence the momentum re-solve left, already far smaller,
+/// and solving it to the same *relative* tolerance would leave a divergence
+/// orders of magnitude below what the first solve was allowed; so it stops
+/// at a tenth of the first correction's absolute level,
+/// 0.1 · relative_tolerance · ‖b₁‖₂ (or `pressure`'s own absolute
+/// tolerance, if larger). Each
+/// correction still meets that level, so what the step converges to is held
+/// to the same continuity bound, while the later solves take a few
+/// iterations instead of the full count.
+/// The share of the first correction's allowed divergence that a later
+/// correction may leave (see [`correction_control`]): a tenth, so the
+/// divergence left over the whole outer loop stays within the first's.
+const LATER_CORRECTION_SHARE: f64 = 0.1;
+
+fn correction_control(
+    pressure: &crate::SolverControl,
+    rhs: &[f64],
+    first_rhs_norm: &mut f64,
+) -> crate::SolverControl {
+    if first_rhs_norm.is_nan() {
+        *first_rhs_norm = rhs.iter().map(|b| b * b).sum::<f64>().sqrt();
+        return *pressure;
+    }
+    crate::SolverControl {
+        absolute_tolerance: pressure
+            .absolute_tolerance
+            .max(LATER_CORRECTION_SHARE * pressure.relative_tolerance * *first_rhs_norm),
+        ..*pressure
+    }
+}
+
 fn outflow(
     sets: &[FaceSet; 3],
     views: &[CouplingView<'_>; 3],

@@ -179,9 +179,13 @@ pub struct InjectionConfig {
 /// Speed of fed parcels.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub enum FeedVelocity {
-    /// The fluid velocity on the inlet face.
+    /// The fluid velocity on the inlet face (the fed momentum comes free;
+    /// see `mppic_particles::injection::InjectionVelocity::LocalGas`).
     #[default]
     LocalGas,
+    /// At the rate the local gas gives (θp × its speed into the box), fed
+    /// at rest: the gas accelerates the particles and pays their momentum.
+    EntrainedByGas,
     /// A fixed speed into the box (m/s).
     Fixed(f64),
 }

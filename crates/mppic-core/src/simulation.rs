@@ -407,6 +407,7 @@ impl Simulation {
                 volume_fraction: inj.volume_fraction,
                 velocity: match inj.velocity {
                     FeedVelocity::LocalGas => InjectionVelocity::LocalGas,
+                    FeedVelocity::EntrainedByGas => InjectionVelocity::EntrainedByGas,
                     FeedVelocity::Fixed(speed) => {
                         let side = boundary.patches()[patch].side;
                         let mut v = [0.0; 3];

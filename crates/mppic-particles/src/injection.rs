@@ -32,7 +32,22 @@ pub enum InjectionVelocity {
         velocity: [f64; 3],
     },
     /// The local gas velocity at each face, supplied by the caller.
+    ///
+    /// The fed particles bring the gas speed with them for nothing: a
+    /// momentum influx ρp θp u_n² per unit open area that no pressure pays.
+    /// Where the feed is heavy that is not small: problem D's ρp θp = 828
+    /// kg/m³ at 25 m/s brings 5·10⁵ Pa, fifty times its 10 kPa blow tube,
+    /// the drag hands it to the gas, the faster gas feeds faster parcels,
+    /// and the tube's gas ran away to hundreds of m/s.
     LocalGas,
+    /// Fed at the volume rate of [`InjectionVelocity::LocalGas`] (θp times
+    /// the local gas speed into the box), but entering at rest: the gas
+    /// accelerates the fed particles through the implicit drag (Eq. 28)
+    /// and pays their momentum, as the length of a real blow tube would.
+    /// With it the mixture leaves problem D's tube at 6–7 m/s, near the
+    /// 4.9 m/s that 10 kPa can give a mixture of density 829 kg/m³
+    /// (√(2Δp/ρ_mix)), instead of running away.
+    EntrainedByGas,
 }
 
 /// An inlet feed, as a case file gives it.
@@ -238,7 +253,8 @@ impl Injector {
     /// Feed one step of length `dt` (s): append the new parcels to `parcels`
     /// and their mass to `ledger.inflow`; returns how many were added.
     /// `gas_velocity(face centre)` is called once per open face when the
-    /// feed velocity is [`InjectionVelocity::LocalGas`] (never otherwise).
+    /// feed velocity is [`InjectionVelocity::LocalGas`] or
+    /// [`InjectionVelocity::EntrainedByGas`] (never otherwise).
     pub fn inject(
         &mut self,
         species: &[Species],
@@ -253,7 +269,9 @@ impl Injector {
         for (f, face) in self.faces.iter().enumerate() {
             let u = match self.spec.velocity {
                 InjectionVelocity::Fixed { velocity } => DVec3::from_array(velocity),
-                InjectionVelocity::LocalGas => gas_velocity(face.centre),
+                InjectionVelocity::LocalGas | InjectionVelocity::EntrainedByGas => {
+                    gas_velocity(face.centre)
+                }
             };
             let un = u.to_array()[axis] * inward;
             let admitted = if un > 0.0 && un.is_finite() && dt > 0.0 {
@@ -290,7 +308,11 @@ impl Injector {
             x[a.index()] = pa;
             x[b.index()] = pb;
             x[axis] += inward * depth;
-            parcels.push(DVec3::from_array(x), u, r, n, self.spec.species);
+            let velocity = match self.spec.velocity {
+                InjectionVelocity::EntrainedByGas => DVec3::ZERO,
+                _ => u,
+            };
+            parcels.push(DVec3::from_array(x), velocity, r, n, self.spec.species);
             ledger.inflow += n * sp.density * particle_volume(r);
             added += 1;
             self.next_radius = sp.radius.sample(&mut self.rng);
@@ -435,5 +457,49 @@ mod tests {
         );
         assert!(added > 0);
         assert!(parcels.velocity.iter().all(|v| v.z == -25.0));
+    }
+
+    #[test]
+    fn entrained_feed_admits_the_local_gas_rate_at_rest() {
+        // The same seed, steps and gas: the same parcels in the same
+        // places as LocalGas (the volume admitted is θp u_n A Δt either
+        // way, and the depth is drawn over u_n Δt), but every one at rest.
+        let (grid, layout, species) = jet();
+        let feed = |velocity| {
+            let spec = InjectionSpec {
+                patch: 0,
+                species: 0,
+                volume_fraction: 0.3,
+                velocity,
+                particles_per_parcel: 1.0,
+                seed: 5,
+            };
+            let mut inj = Injector::new(&grid, &layout, &species, spec).unwrap();
+            let mut parcels = Parcels::new();
+            let mut ledger = MassLedger::default();
+            for _ in 0..20 {
+                inj.inject(
+                    &species,
+                    1e-4,
+                    |_| DVec3::new(0.0, 0.0, -25.0),
+                    &mut parcels,
+                    &mut ledger,
+                );
+            }
+            (parcels, ledger)
+        };
+        let (gas, gas_ledger) = feed(InjectionVelocity::LocalGas);
+        let (rest, rest_ledger) = feed(InjectionVelocity::EntrainedByGas);
+        assert!(gas.len() > 10, "{}", gas.len());
+        assert_eq!(gas.position, rest.position);
+        assert_eq!(gas.radius, rest.radius);
+        assert_eq!(gas_ledger.inflow, rest_ledger.inflow);
+        assert!(rest.velocity.iter().all(|v| *v == DVec3::ZERO));
+        // The parcels lie in the slab the gas sweeps in a step, 2.5 mm.
+        let top = grid.upper()[2];
+        assert!(rest
+            .position
+            .iter()
+            .all(|x| x.z <= top && x.z >= top - 25.0 * 1e-4));
     }
 }

@@ -43,8 +43,8 @@ use mppic_particles::parcels::{cell_index_of, particle_volume};
 use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
 use mppic_particles::update::{
-    drag_velocity, update_velocity_split, ContactReaction, Gathered, MeanVelocity,
-    ParcelProperties, StepConstants, StressStage,
+    drag_velocity, split_from_drag_velocity, update_velocity_split, ContactReaction, Gathered,
+    MeanVelocity, ParcelProperties, StepConstants, StressStage,
 };
 use mppic_particles::walls::{move_parcel, MoveOutcome, WallReflection};
 use mppic_particles::{CellSort, DragInputs, DragLaw, DragModel, Parcels, Species, StressModel};
@@ -55,6 +55,14 @@ use crate::reaction::{Reaction, ReactionBook, PAST_THE_BOX};
 
 /// Parcels per rayon task in the per-parcel passes.
 const CHUNK: usize = 2048;
+
+/// The predictor's scatter of θp* (Eq. 17 at the predicted positions) runs
+/// over this many fixed parts of the parcel list, in parallel, each into its
+/// own cell field; the fields are then summed in part order. A predicted
+/// position can leave its z-layer, so the coloured layer scatter (whose
+/// windows reach one layer either side) cannot take it; fixed parts give the
+/// same bits for any thread count at the cost of 8 cell fields.
+const PREDICTOR_PARTS: usize = 8;
 
 /// Why a simulation could not be set up or could not go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -258,6 +266,12 @@ struct StressState {
     tau: CellField,
     gradient: FaceFields,
     predicted: CellField,
+    /// [`PREDICTOR_PARTS`] partial θp* fields, one per fixed part of the
+    /// parcels, summed in part order (empty without the predictor).
+    predicted_parts: Vec<f64>,
+    /// Each parcel's ũp (Eq. 38) from the predictor, which the update
+    /// reuses instead of gathering the fluid again (empty without it).
+    drag_velocity: Vec<DVec3>,
     statistics: Option<CellStatistics>,
     mean: Option<MeanVelocityState>,
 }
@@ -385,6 +399,12 @@ impl Simulation {
                 tau: CellField::zeros(&grid),
                 gradient: FaceFields::zeros(&grid),
                 predicted: CellField::zeros(&grid),
+                predicted_parts: if cfg.predictor {
+                    vec![0.0; PREDICTOR_PARTS * grid.cell_count()]
+                } else {
+                    Vec::new()
+                },
+                drag_velocity: Vec::new(),
                 statistics: cfg.model.needs_statistics().then(CellStatistics::new),
                 mean: needs_mean.then(|| MeanVelocityState {
                     momentum: FaceFields::zeros(&grid),
@@ -807,28 +827,54 @@ impl Simulation {
             let omega = self.grid.cell_volume();
             let lo = DVec3::from_array(self.grid.origin());
             let hi = DVec3::from_array(self.grid.upper());
-            stress.predicted.fill(0.0);
             let step = StepConstants {
                 dt: self.dt,
                 gravity: self.gravity,
             };
-            let field = stress.predicted.as_mut_slice();
-            for n in 0..self.parcels.len() {
-                let st = self.interp.stencil(self.parcels.position[n]);
-                let uf = gather_faces(&self.interp, &st, &self.fluid_state.velocity);
-                let gp = gather_faces(&self.interp, &st, &self.fluid_state.pressure_gradient);
-                let rho = self.species[self.parcels.species[n] as usize].density;
-                let u = drag_velocity(self.parcels.velocity[n], rho, self.drag[n], uf, gp, &step);
-                let x = (self.parcels.position[n] + self.dt * u).clamp(lo, hi);
-                let st = self.interp.stencil(x);
-                scatter(
-                    &self.interp,
-                    OperatorSet::Cell,
-                    &st,
-                    field,
-                    self.parcels.parcel_volume(n) / omega,
-                );
-            }
+            let (interp, parcels, species) = (&self.interp, &self.parcels, &self.species);
+            let (fluid, drag, dt) = (&self.fluid_state, &self.drag, self.dt);
+            let cells = self.grid.cell_count();
+            let per_part = parcels.len().div_ceil(PREDICTOR_PARTS).max(1);
+            // Parts in use (fewer than PREDICTOR_PARTS for a handful of parcels).
+            let used = parcels.len().div_ceil(per_part);
+            stress.drag_velocity.resize(parcels.len(), DVec3::ZERO);
+            stress.predicted_parts[..used * cells]
+                .par_chunks_mut(cells)
+                .zip(stress.drag_velocity.par_chunks_mut(per_part))
+                .enumerate()
+                .for_each(|(part, (field, tilde))| {
+                    field.fill(0.0);
+                    for (i, u_tilde) in tilde.iter_mut().enumerate() {
+                        let n = part * per_part + i;
+                        let st = interp.stencil(parcels.position[n]);
+                        let uf = gather_faces(interp, &st, &fluid.velocity);
+                        let gp = gather_faces(interp, &st, &fluid.pressure_gradient);
+                        let rho = species[parcels.species[n] as usize].density;
+                        let u = drag_velocity(parcels.velocity[n], rho, drag[n], uf, gp, &step);
+                        *u_tilde = u;
+                        let x = (parcels.position[n] + dt * u).clamp(lo, hi);
+                        let st = interp.stencil(x);
+                        scatter(
+                            interp,
+                            OperatorSet::Cell,
+                            &st,
+                            field,
+                            parcels.parcel_volume(n) / omega,
+                        );
+                    }
+                });
+            let parts = &stress.predicted_parts;
+            stress
+                .predicted
+                .as_mut_slice()
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(c, out)| {
+                    for (i, v) in out.iter_mut().enumerate() {
+                        let cell = c * CHUNK + i;
+                        *v = (0..used).fold(0.0, |sum, part| sum + parts[part * cells + cell]);
+                    }
+                });
             &stress.predicted
         } else {
             &self.theta_p
@@ -896,10 +942,15 @@ impl Simulation {
                 for i in 0..pos.len() {
                     let n = c * CHUNK + i;
                     let st = interp.stencil(pos[i]);
-                    let mut gathered = Gathered {
-                        fluid_velocity: gather_faces(interp, &st, &fluid.velocity),
-                        pressure_gradient: gather_faces(interp, &st, &fluid.pressure_gradient),
-                        ..Gathered::default()
+                    // With the predictor, ũp is already known.
+                    let known = stress.filter(|s| s.predictor).map(|s| s.drag_velocity[n]);
+                    let mut gathered = match known {
+                        Some(_) => Gathered::default(),
+                        None => Gathered {
+                            fluid_velocity: gather_faces(interp, &st, &fluid.velocity),
+                            pressure_gradient: gather_faces(interp, &st, &fluid.pressure_gradient),
+                            ..Gathered::default()
+                        },
                     };
                     let stage = stress.map(|s| {
                         gathered.stress_gradient = gather_faces(interp, &st, &s.gradient);
@@ -913,8 +964,14 @@ impl Simulation {
                         density: species[kind[n] as usize].density,
                         radius: radius[n],
                     };
-                    let split =
-                        update_velocity_split(vel[i], parcel, drag[n], &gathered, &step, stage);
+                    let split = match known {
+                        Some(u_tilde) => split_from_drag_velocity(
+                            u_tilde, parcel, drag[n], &gathered, &step, stage,
+                        ),
+                        None => {
+                            update_velocity_split(vel[i], parcel, drag[n], &gathered, &step, stage)
+                        }
+                    };
                     let u = split.velocity;
                     let (x, v, outcome) = move_parcel(grid, boundary, walls, pos[i], u, dt);
                     let mass = parcel.density * count[n] * particle_volume(radius[n]);

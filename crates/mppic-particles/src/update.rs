@@ -406,6 +406,23 @@ pub fn update_velocity_split(
         gathered.pressure_gradient,
         step,
     );
+    split_from_drag_velocity(u_tilde, parcel, drag, gathered, step, stress)
+}
+
+/// The second half of [`update_velocity_split`]: the stress split of
+/// Eqs. (39)–(43) on a ũp (Eq. 38) the caller already has, for instance
+/// from the θp predictor, which moves every parcel with ũp first. Reads
+/// only the stress gradient, θp and Ūp of `gathered`; the result is the
+/// same bits as [`update_velocity_split`] given the same ũp.
+#[inline]
+pub fn split_from_drag_velocity(
+    u_tilde: DVec3,
+    parcel: ParcelProperties,
+    drag: f64,
+    gathered: &Gathered,
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> SplitVelocity {
     let Some(stage) = stress else {
         return SplitVelocity {
             drag_velocity: u_tilde,

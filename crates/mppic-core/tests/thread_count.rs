@@ -20,7 +20,10 @@ fn run(threads: usize) -> (mppic_particles::Parcels, Vec<f64>) {
         for _ in 0..40 {
             sim.step().expect("steps");
         }
-        (sim.parcels().clone(), sim.fluid().pressure.as_slice().to_vec())
+        (
+            sim.parcels().clone(),
+            sim.fluid().pressure.as_slice().to_vec(),
+        )
     })
 }
 
@@ -31,7 +34,10 @@ fn same_bits_for_one_two_and_three_threads() {
     assert!(parcels_1.velocity.iter().any(|v| v.length() > 1e-6));
     for threads in [2, 3] {
         let (parcels, pressure) = run(threads);
-        assert!(parcels == parcels_1, "parcels differ with {threads} threads");
+        assert!(
+            parcels == parcels_1,
+            "parcels differ with {threads} threads"
+        );
         let same = pressure
             .iter()
             .zip(&pressure_1)

@@ -67,6 +67,11 @@ struct FaceSet {
     grad: Vec<f64>,
     /// BiCGSTAB scratch.
     work: [Vec<f64>; 8],
+    /// The momentum scale of [`FaceSet::residual`], when `grad`, `rhs` and
+    /// `work[0]` (= rhs − A u) are still those of the current u and p: the
+    /// next outer iteration's momentum solve starts from them instead of
+    /// computing the same again. `None` once u, p or the matrix change.
+    fresh_scale: Option<f64>,
     /// Diagonal coefficient a_P (kg/s).
     a_p: Vec<f64>,
     /// Copies of the matrix structure (row pointers, columns).
@@ -235,6 +240,7 @@ impl FaceSet {
             rhs: vec![0.0; n],
             grad: vec![0.0; n],
             work: std::array::from_fn(|_| vec![0.0; n]),
+            fresh_scale: None,
             a_p: vec![1.0; n],
             row_ptr,
             col_idx,
@@ -524,8 +530,12 @@ impl FluidSolver {
             for a in 0..3 {
                 let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
                 let set = &mut self.sets[a];
-                set.pressure_gradient(state.pressure.as_slice());
-                set.build_rhs(u, blend);
+                // After the first outer iteration the last residual check
+                // already built ∇p and the right-hand side for this u and p.
+                if set.fresh_scale.is_none() {
+                    set.pressure_gradient(state.pressure.as_slice());
+                    set.build_rhs(u, blend);
+                }
                 let (it, ok) = set.solve_momentum(u, &self.settings.momentum);
                 report.momentum_iterations[a] += it;
                 all_solves_ok &= ok;
@@ -851,6 +861,7 @@ impl FaceSet {
         geom: &Geometry,
         phi: &[Vec<f64>; 3],
     ) {
+        self.fresh_scale = None;
         let a = self.axis;
         let n = self.len();
         for idx in 0..n {
@@ -1042,17 +1053,20 @@ impl FaceSet {
     /// stopping on max |r| ≤ rel · scale (the outer residual's measure) or
     /// ≤ abs. Returns (iterations, converged).
     fn solve_momentum(&mut self, u: &mut [f64], control: &crate::SolverControl) -> (usize, bool) {
-        let scale = self.momentum_scale(u);
+        let fresh = self.fresh_scale.take();
+        let scale = fresh.unwrap_or_else(|| self.momentum_scale(u));
         let target = (control.relative_tolerance * scale).max(control.absolute_tolerance);
         let mut w = std::mem::take(&mut self.work);
         let [r, rhat, p, v, y, sv, z, t] = &mut w;
-        self.apply(u, r);
-        let rhs = &self.rhs;
-        for_chunks_mut(r, |o, rc| {
-            for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
-                *ri = bi - *ri;
-            }
-        });
+        if fresh.is_none() {
+            self.apply(u, r);
+            let rhs = &self.rhs;
+            for_chunks_mut(r, |o, rc| {
+                for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
+                    *ri = bi - *ri;
+                }
+            });
+        }
         let maxabs =
             |x: &[f64]| chunked_max(x.len(), |r| x[r].iter().fold(0.0f64, |m, v| m.max(v.abs())));
         let a_p = &self.a_p;
@@ -1155,20 +1169,32 @@ impl FaceSet {
     }
 
     /// (max |r|, scale) of the momentum residual at `u`.
+    ///
+    /// Leaves rhs − A u in `work[0]` and the scale in `fresh_scale`, which
+    /// are what the next outer iteration's [`FaceSet::solve_momentum`] would
+    /// compute first from the same u and p.
     fn residual(&mut self, u: &[f64]) -> (f64, f64) {
         let mut w = std::mem::take(&mut self.work);
         self.apply(u, &mut w[0]);
-        let au = &w[0];
-        let num = chunked_max(self.len(), |r| {
+        let rhs = &self.rhs;
+        for_chunks_mut(&mut w[0], |o, rc| {
+            for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
+                *ri = bi - *ri;
+            }
+        });
+        let r = &w[0];
+        let num = chunked_max(self.len(), |range| {
             let mut m = 0.0f64;
-            for idx in r {
+            for idx in range {
                 if self.kind[idx] != NodeKind::Fixed {
-                    m = m.max((self.rhs[idx] - au[idx]).abs());
+                    m = m.max(r[idx].abs());
                 }
             }
             m
         });
         self.work = w;
-        (num, self.momentum_scale(u))
+        let scale = self.momentum_scale(u);
+        self.fresh_scale = Some(scale);
+        (num, scale)
     }
 }

@@ -74,9 +74,11 @@ struct FaceSet {
     fresh_scale: Option<f64>,
     /// Diagonal coefficient a_P (kg/s).
     a_p: Vec<f64>,
-    /// Copies of the matrix structure (row pointers, columns).
+    /// Copies of the matrix structure (row pointers, and columns as u32:
+    /// the products and the deferred correction read a third less memory
+    /// per entry than with the matrix's own usize columns).
     row_ptr: Vec<usize>,
-    col_idx: Vec<usize>,
+    col_idx: Vec<u32>,
     /// Momentum matrix (row-major), structure fixed at construction.
     mat: SparseRowMat<usize, f64>,
     /// Which neighbour each stored entry is (2·axis + upper) or `DIAG`.
@@ -215,8 +217,16 @@ impl FaceSet {
             row_ptr.push(col_idx.len());
         }
         let nnz = col_idx.len();
-        let symbolic =
-            SymbolicSparseRowMat::new_checked(n, n, row_ptr.clone(), None, col_idx.clone());
+        let narrow: Vec<u32> = col_idx
+            .iter()
+            .map(|&c| u32::try_from(c))
+            .collect::<Result<_, _>>()
+            .map_err(|_| FluidError::BadParameter {
+                what: "momentum nodes per face set",
+                requirement: "at most 2³² (u32 column indices)",
+                value: n as f64,
+            })?;
+        let symbolic = SymbolicSparseRowMat::new_checked(n, n, row_ptr.clone(), None, col_idx);
         let mat = SparseRowMat::new(symbolic, vec![0.0; nnz]);
         Ok(Self {
             axis,
@@ -243,7 +253,7 @@ impl FaceSet {
             fresh_scale: None,
             a_p: vec![1.0; n],
             row_ptr,
-            col_idx,
+            col_idx: narrow,
             mat,
             entry_dir,
             entry_flux: vec![0.0; nnz],
@@ -1003,7 +1013,7 @@ impl FaceSet {
                     let up = u[idx];
                     for pos in this.row_ptr[idx]..this.row_ptr[idx + 1] {
                         if this.entry_dir[pos] != DIAG {
-                            dc += this.entry_flux[pos] * (u[this.col_idx[pos]] - up);
+                            dc += this.entry_flux[pos] * (u[this.col_idx[pos] as usize] - up);
                         }
                     }
                     r -= 0.5 * blend * dc;
@@ -1024,7 +1034,7 @@ impl FaceSet {
                 let (s, e) = (rp[off + t], rp[off + t + 1]);
                 let mut v = 0.0;
                 for (a, &c) in vals[s..e].iter().zip(&ci[s..e]) {
-                    v += a * x[c];
+                    v += a * x[c as usize];
                 }
                 *yi = v;
             }

@@ -1026,15 +1026,33 @@ impl FaceSet {
 
     /// y = A x with the momentum matrix (rows in parallel on large sets;
     /// each row is summed in its stored order).
+    ///
+    /// A row with all seven entries (every node not next to the set's
+    /// boundary) is stored as −z, −y, −x, diagonal, +x, +y, +z neighbours
+    /// (the construction above); its columns are computed from the strides
+    /// instead of read, in the same order, so the sum is the same bits.
     fn apply(&self, x: &[f64], y: &mut [f64]) {
         let vals = self.mat.val();
         let (rp, ci) = (&self.row_ptr, &self.col_idx);
+        let [sx, sy, sz] = self.strides;
         for_chunks_mut(y, |off, yc| {
             for (t, yi) in yc.iter_mut().enumerate() {
-                let (s, e) = (rp[off + t], rp[off + t + 1]);
+                let row = off + t;
+                let (s, e) = (rp[row], rp[row + 1]);
                 let mut v = 0.0;
-                for (a, &c) in vals[s..e].iter().zip(&ci[s..e]) {
-                    v += a * x[c as usize];
+                if e - s == 7 {
+                    let a = &vals[s..e];
+                    v += a[0] * x[row - sz];
+                    v += a[1] * x[row - sy];
+                    v += a[2] * x[row - sx];
+                    v += a[3] * x[row];
+                    v += a[4] * x[row + sx];
+                    v += a[5] * x[row + sy];
+                    v += a[6] * x[row + sz];
+                } else {
+                    for (a, &c) in vals[s..e].iter().zip(&ci[s..e]) {
+                        v += a * x[c as usize];
+                    }
                 }
                 *yi = v;
             }

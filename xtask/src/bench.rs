@@ -21,6 +21,8 @@ pub struct BenchResult {
     pub stages: StageTimes,
     /// Wall time of the timed steps (s).
     pub wall: f64,
+    /// Worker threads it ran on.
+    pub threads: usize,
 }
 
 fn add(a: &mut StageTimes, b: &StageTimes) {
@@ -54,6 +56,7 @@ pub fn run(problem: &'static str, file: &str, warm: u64, steps: u64) -> BenchRes
         cells: sim.grid().cell_count(),
         stages,
         wall: started.elapsed().as_secs_f64(),
+        threads: rayon::current_num_threads(),
     }
 }
 
@@ -74,7 +77,7 @@ pub fn print(r: &BenchResult) {
         r.steps,
         r.parcels,
         r.cells,
-        rayon::current_num_threads(),
+        r.threads,
         r.steps as f64 / r.wall
     );
     println!(
@@ -95,4 +98,55 @@ pub fn print(r: &BenchResult) {
         r.wall / r.steps as f64 * 1e3,
         per(r.wall)
     );
+}
+
+/// Problem C on one thread and in MPPICFoam (one core) for the same 50
+/// steps, and the ratios per parcel-step; `all` is our run on every thread.
+/// False (with the reason printed) when MPPICFoam could not be run.
+pub fn against_openfoam(all: &BenchResult) -> bool {
+    let file = "gravity-settling.ron";
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("thread pool")
+        .install(|| run("problem C (162,057 parcels), 1 thread", file, 5, all.steps));
+    print(&one);
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../target/bench-openfoam")
+        .join(file.trim_end_matches(".ron"));
+    let foam = match crate::openfoam::run(&load(file), all.steps, &dir) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("--vs-openfoam: {e}");
+            return false;
+        }
+    };
+    let ns = |seconds_per_step: f64, parcels: f64| seconds_per_step / parcels * 1e9;
+    let foam_ns = ns(foam.seconds_per_step, foam.parcels as f64);
+    let one_ns = ns(one.wall / one.steps as f64, one.parcels);
+    let all_ns = ns(all.wall / all.steps as f64, all.parcels);
+    println!(
+        "\nMPPICFoam (OpenFOAM v1912, 1 core, case in {}): {} steps, {} parcels",
+        foam.dir.display(),
+        foam.steps,
+        foam.parcels
+    );
+    println!(
+        "  {:<28} {:>12} {:>16} {:>12}",
+        "", "ms per step", "ns/parcel-step", "MPPICFoam ÷"
+    );
+    for (name, v) in [
+        ("MPPICFoam, 1 core", foam_ns),
+        ("mppic, 1 thread", one_ns),
+        (&*format!("mppic, {} threads", all.threads), all_ns),
+    ] {
+        println!(
+            "  {:<28} {:>12.1} {:>16.0} {:>12.1}",
+            name,
+            v * foam.parcels as f64 * 1e-6,
+            v,
+            foam_ns / v
+        );
+    }
+    true
 }

@@ -5,6 +5,7 @@
 
 mod bench;
 mod metrics;
+mod openfoam;
 mod plots;
 mod stress;
 mod sweep;
@@ -49,6 +50,11 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Also run problem C in OpenFOAM's MPPICFoam (one core) for the same
+        /// steps and print the ratio (installs the Debian package if missing
+        /// and run as root).
+        #[arg(long)]
+        vs_openfoam: bool,
     },
     /// Run any case file and print its plane-averaged θp along an axis.
     Profile {
@@ -79,7 +85,10 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         }
-        Command::Bench { threads } => {
+        Command::Bench {
+            threads,
+            vs_openfoam,
+        } => {
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(n)
@@ -88,6 +97,9 @@ fn main() -> ExitCode {
             }
             let c = bench::run("problem C (162,057 parcels)", "gravity-settling.ron", 5, 50);
             bench::print(&c);
+            if vs_openfoam && !bench::against_openfoam(&c) {
+                return ExitCode::FAILURE;
+            }
             let b = bench::run(
                 "problem B case 1 (530,000 parcels)",
                 "rayleigh-taylor-a0.47.ron",

@@ -267,3 +267,63 @@ impl CaseText {
         self.files.iter().map(|(p, b)| (*p, b))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::load;
+
+    fn file<'a>(text: &'a CaseText, path: &str) -> &'a str {
+        text.files().find(|(p, _)| *p == path).expect(path).1
+    }
+
+    #[test]
+    fn problem_c_is_written_from_the_case_file() {
+        let case = load("gravity-settling.ron");
+        let sim = Simulation::new(case.clone()).unwrap();
+        let text = CaseText::new(&case, &sim, 50).unwrap();
+        let cloud = file(&text, "constant/kinematicCloudProperties");
+        // 600 µm diameter, 93.51 particles per parcel, ρp 2500, the
+        // stress of the case file (θcp 0.6, Ps 10, β 2, ε 1e-7).
+        for needle in [
+            "value 6e-4;",
+            "rho0 2500;",
+            "nParticle 9.351",
+            "alphaPacked 0.6;",
+            "pSolid 10;",
+            "beta 2;",
+            "eps 1e-7;",
+            "packingModel explicit;",
+            "WenYuDrag",
+        ] {
+            assert!(cloud.contains(needle), "{needle} missing:\n{cloud}");
+        }
+        let mesh = file(&text, "system/blockMeshDict");
+        assert!(mesh.contains("(15 15 40)"), "{mesh}");
+        assert!(mesh.contains("(0.138 0.138 0.3)"), "{mesh}");
+        let control = file(&text, "system/controlDict");
+        assert!(
+            control.contains("deltaT 2e-3;") && control.contains("endTime 1e-1;"),
+            "{control}"
+        );
+        let transport = file(&text, "constant/transportProperties");
+        assert!(transport.contains("rho.air 1.093;"), "{transport}");
+        // Every parcel, one line each.
+        let positions = file(&text, "constant/kinematicCloudPositions");
+        assert_eq!(
+            positions
+                .lines()
+                .filter(|l| l.starts_with('(') && l.len() > 2)
+                .count(),
+            162_057
+        );
+    }
+
+    #[test]
+    fn cases_it_cannot_write_are_refused() {
+        let case = load("particle-jet.ron");
+        let sim = Simulation::new(case.clone()).unwrap();
+        let err = CaseText::new(&case, &sim, 10).err().expect("refused");
+        assert!(err.contains("boundary patches or injection"), "{err}");
+    }
+}

@@ -17,6 +17,7 @@ use glam::DVec3;
 use mppic_grid::Grid;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{positive, ParticleError};
@@ -353,8 +354,13 @@ pub struct CellSort {
     cell_offsets: Vec<usize>,
     cell_of_parcel: Vec<u32>,
     cursor: Vec<usize>,
+    /// For each sorted slot, the parcel that goes there.
+    source: Vec<u32>,
     scratch: Parcels,
 }
+
+/// Parcels per chunk of the sort's parallel passes.
+const SORT_CHUNK: usize = 4096;
 
 impl CellSort {
     /// An empty sorter; buffers grow on first use.
@@ -364,33 +370,61 @@ impl CellSort {
 
     /// Reorder every array of `parcels` by cell index, keeping the order of
     /// parcels within a cell (stable), and record the cell offsets.
+    ///
+    /// The cells are found and the arrays moved in parallel (each sorted
+    /// slot gathers its parcel, so the threads never write the same place);
+    /// the counts and each parcel's slot are one sequential pass of integer
+    /// work. The order is the same for any thread count.
     pub fn sort(&mut self, grid: &Grid, parcels: &mut Parcels) {
         let cells = grid.cell_count();
         let len = parcels.len();
+        assert!(u32::try_from(len).is_ok(), "at most 2³² parcels per sorter");
         self.cell_offsets.clear();
         self.cell_offsets.resize(cells + 1, 0);
-        self.cell_of_parcel.clear();
-        for &p in &parcels.position {
-            let c = cell_index_of(grid, p);
-            self.cell_of_parcel.push(c as u32);
-            self.cell_offsets[c + 1] += 1;
+        self.cell_of_parcel.resize(len, 0);
+        self.cell_of_parcel
+            .par_chunks_mut(SORT_CHUNK)
+            .zip(parcels.position.par_chunks(SORT_CHUNK))
+            .for_each(|(out, position)| {
+                for (c, &p) in out.iter_mut().zip(position) {
+                    *c = cell_index_of(grid, p) as u32;
+                }
+            });
+        for &c in &self.cell_of_parcel {
+            self.cell_offsets[c as usize + 1] += 1;
         }
         for c in 0..cells {
             self.cell_offsets[c + 1] += self.cell_offsets[c];
         }
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.cell_offsets[..cells]);
-        self.scratch.resize_like(len);
-        let s = &mut self.scratch;
+        self.source.resize(len, 0);
         for (i, &c) in self.cell_of_parcel.iter().enumerate() {
             let d = self.cursor[c as usize];
             self.cursor[c as usize] += 1;
-            s.position[d] = parcels.position[i];
-            s.velocity[d] = parcels.velocity[i];
-            s.radius[d] = parcels.radius[i];
-            s.count[d] = parcels.count[i];
-            s.species[d] = parcels.species[i];
+            self.source[d] = i as u32;
         }
+        self.scratch.resize_like(len);
+        let s = &mut self.scratch;
+        let (from, source) = (&*parcels, &self.source);
+        s.position
+            .par_chunks_mut(SORT_CHUNK)
+            .zip(s.velocity.par_chunks_mut(SORT_CHUNK))
+            .zip(s.radius.par_chunks_mut(SORT_CHUNK))
+            .zip(s.count.par_chunks_mut(SORT_CHUNK))
+            .zip(s.species.par_chunks_mut(SORT_CHUNK))
+            .enumerate()
+            .for_each(|(chunk, ((((x, v), r), n), k))| {
+                let slots = &source[chunk * SORT_CHUNK..chunk * SORT_CHUNK + x.len()];
+                for (t, &i) in slots.iter().enumerate() {
+                    let i = i as usize;
+                    x[t] = from.position[i];
+                    v[t] = from.velocity[i];
+                    r[t] = from.radius[i];
+                    n[t] = from.count[i];
+                    k[t] = from.species[i];
+                }
+            });
         std::mem::swap(&mut parcels.position, &mut s.position);
         std::mem::swap(&mut parcels.velocity, &mut s.velocity);
         std::mem::swap(&mut parcels.radius, &mut s.radius);

@@ -773,9 +773,11 @@ impl FluidSolver {
     }
 }
 
-/// Volume flow out of every cell (m³/s) into `out`: `flow` through each node
-/// of the three face sets (along +axis), out of the cell below the node and
-/// into the cell above it.
+/// The share of the first correction's allowed divergence that a later
+/// correction may leave (see [`correction_control`]): a tenth, so the
+/// divergence left over the whole outer loop stays within the first's.
+const LATER_CORRECTION_SHARE: f64 = 0.1;
+
 /// The controls of one pressure-correction solve in the outer loop.
 ///
 /// The first correction of a step (`first_rhs_norm` still NaN, set here to
@@ -789,11 +791,6 @@ impl FluidSolver {
 /// correction still meets that level, so what the step converges to is held
 /// to the same continuity bound, while the later solves take a few
 /// iterations instead of the full count.
-/// The share of the first correction's allowed divergence that a later
-/// correction may leave (see [`correction_control`]): a tenth, so the
-/// divergence left over the whole outer loop stays within the first's.
-const LATER_CORRECTION_SHARE: f64 = 0.1;
-
 fn correction_control(
     pressure: &crate::SolverControl,
     rhs: &[f64],
@@ -811,6 +808,9 @@ fn correction_control(
     }
 }
 
+/// Volume flow out of every cell (m³/s) into `out`: `flow` through each node
+/// of the three face sets (along +axis), out of the cell below the node and
+/// into the cell above it.
 fn outflow(
     sets: &[FaceSet; 3],
     views: &[CouplingView<'_>; 3],
@@ -1087,13 +1087,7 @@ impl FaceSet {
         let mut w = std::mem::take(&mut self.work);
         let [r, rhat, p, v, y, sv, z, t] = &mut w;
         if fresh.is_none() {
-            self.apply(u, r);
-            let rhs = &self.rhs;
-            for_chunks_mut(r, |o, rc| {
-                for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
-                    *ri = bi - *ri;
-                }
-            });
+            self.residual_vector(u, r);
         }
         let maxabs =
             |x: &[f64]| chunked_max(x.len(), |r| x[r].iter().fold(0.0f64, |m, v| m.max(v.abs())));
@@ -1196,6 +1190,17 @@ impl FaceSet {
         });
     }
 
+    /// r = rhs − A u.
+    fn residual_vector(&self, u: &[f64], r: &mut [f64]) {
+        self.apply(u, r);
+        let rhs = &self.rhs;
+        for_chunks_mut(r, |o, rc| {
+            for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
+                *ri = bi - *ri;
+            }
+        });
+    }
+
     /// (max |r|, scale) of the momentum residual at `u`.
     ///
     /// Leaves rhs − A u in `work[0]` and the scale in `fresh_scale`, which
@@ -1203,13 +1208,7 @@ impl FaceSet {
     /// compute first from the same u and p.
     fn residual(&mut self, u: &[f64]) -> (f64, f64) {
         let mut w = std::mem::take(&mut self.work);
-        self.apply(u, &mut w[0]);
-        let rhs = &self.rhs;
-        for_chunks_mut(&mut w[0], |o, rc| {
-            for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
-                *ri = bi - *ri;
-            }
-        });
+        self.residual_vector(u, &mut w[0]);
         let r = &w[0];
         let num = chunked_max(self.len(), |range| {
             let mut m = 0.0f64;

@@ -175,28 +175,22 @@ pub fn place(
     let mut lattice = None;
     let realised;
     match placement.pattern {
-        PlacementPattern::UniformRandom { seed } => {
+        PlacementPattern::UniformRandom { seed } | PlacementPattern::StratifiedRandom { seed } => {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             realised = placement.parcel_count;
             parcels.position.reserve(realised);
-            for _ in 0..realised {
-                let mut x = [0.0; 3];
-                for (a, xa) in x.iter_mut().enumerate() {
-                    *xa = rng.random_range(region.min[a]..region.max[a]);
+            // Uniform random is the stratified draw with one box, the region.
+            let boxes = match placement.pattern {
+                PlacementPattern::StratifiedRandom { .. } => {
+                    stratified_counts(grid, &region, realised)
                 }
-                let r = sp.radius.sample(&mut rng);
-                parcels.push(DVec3::from_array(x), velocity, r, 0.0, placement.species);
-            }
-        }
-        PlacementPattern::StratifiedRandom { seed } => {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            realised = placement.parcel_count;
-            parcels.position.reserve(realised);
-            for (cell_min, cell_max, count) in stratified_counts(grid, &region, realised) {
+                _ => vec![(region.min, region.max, realised)],
+            };
+            for (box_min, box_max, count) in boxes {
                 for _ in 0..count {
                     let mut x = [0.0; 3];
                     for (a, xa) in x.iter_mut().enumerate() {
-                        *xa = rng.random_range(cell_min[a]..cell_max[a]);
+                        *xa = rng.random_range(box_min[a]..box_max[a]);
                     }
                     let r = sp.radius.sample(&mut rng);
                     parcels.push(DVec3::from_array(x), velocity, r, 0.0, placement.species);

@@ -917,6 +917,10 @@ impl Simulation {
         let theta = self.theta_p.as_slice();
         let fluid = &self.fluid_state;
         let stress = self.stress.as_ref();
+        // With the predictor every parcel's ũp is already known.
+        let predicted = stress
+            .filter(|s| s.predictor)
+            .map(|s| s.drag_velocity.as_slice());
         let step = StepConstants {
             dt: self.dt,
             gravity: self.gravity,
@@ -942,8 +946,7 @@ impl Simulation {
                 for i in 0..pos.len() {
                     let n = c * CHUNK + i;
                     let st = interp.stencil(pos[i]);
-                    // With the predictor, ũp is already known.
-                    let known = stress.filter(|s| s.predictor).map(|s| s.drag_velocity[n]);
+                    let known = predicted.map(|tilde| tilde[n]);
                     let mut gathered = match known {
                         Some(_) => Gathered::default(),
                         None => Gathered {

@@ -7,7 +7,7 @@ use std::ops::Range;
 use mppic_grid::Axis;
 use rayon::prelude::*;
 
-use crate::scatter::{for_each_flux_node, for_each_node, FluxWeights};
+use crate::scatter::{for_each_flux_node, for_each_node, for_each_row, FluxWeights};
 use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
 
 /// One array the scatter adds into, with its z-layer stride (nodes per
@@ -123,16 +123,24 @@ impl<const N: usize> LayerSink<'_, N> {
         st: &ParcelStencil,
         value: f64,
     ) {
-        let z = st.axes(set)[2];
-        assert!(
-            self.stencil_in_window(target, z.lo, z.hi),
-            "scatter outside the layer window: parcels are not grouped by cell layer"
-        );
         let ptr = self.targets[target].ptr;
-        // SAFETY: every node of the stencil lies in this layer's window
-        // (checked above) and inside the target; no other thread writes the
-        // window while this colour runs (see `RawTarget`).
-        for_each_node(interp, set, st, |n, w| unsafe { *ptr.add(n) += w * value });
+        let window = self.window[target].clone();
+        // SAFETY: `for_each_row` checks that every node of the stencil lies
+        // in this layer's window, which is inside the target; no other
+        // thread writes the window while this colour runs (see `RawTarget`).
+        let paired = for_each_row(interp, set, st, window, |n, w| unsafe {
+            w.add_scaled(ptr.add(n), value)
+        });
+        if !paired {
+            let z = st.axes(set)[2];
+            assert!(
+                self.stencil_in_window(target, z.lo, z.hi),
+                "scatter outside the layer window: parcels are not grouped by cell layer"
+            );
+            // SAFETY: every node of the stencil lies in this layer's window
+            // (checked above) and inside the target, as above.
+            for_each_node(interp, set, st, |n, w| unsafe { *ptr.add(n) += w * value });
+        }
     }
 
     /// Add `values[q] · S_ζ` to value `q` of every node of the parcel's

@@ -58,6 +58,7 @@
 pub mod axis;
 pub mod coloured;
 pub mod gradient;
+mod row;
 pub mod scatter;
 pub mod stencil;
 

@@ -3,15 +3,39 @@
 
 use mppic_grid::{Axis, BoundaryLayout, FaceFields, Grid, Side};
 
+use crate::row::RowWeights;
 use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
 
 /// Grid value at a parcel, Σ_ξ S_ξ Q_ξ (Eq. 20). With `field` a gradient
 /// stored on faces this is Eq. (22), the interpolated gradient.
+///
+/// Each row of two x-neighbours is read as one pair ([`crate::row`]); the
+/// sum is the same, in the same order, as the scalar
+/// `w_lo · Q_lo + w_hi · Q_hi` per row, then y, then z.
+///
+/// # Panics
+/// If the support reaches past the end of `field` (a field of the wrong set).
 #[inline(always)]
 pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field: &[f64]) -> f64 {
     let [sx, sy, sz] = st.axes(set);
     let d = interp.dims(set);
     let (nx, nxy) = (d[0], d[0] * d[1]);
+    if sx.hi == sx.lo + 1 {
+        let last = sz.hi as usize * nxy + sy.hi as usize * nx + sx.hi as usize;
+        assert!(
+            last < field.len() && sy.hi >= sy.lo && sz.hi >= sz.lo,
+            "gather: the support leaves the field (a stencil of another grid?)"
+        );
+        let wx = RowWeights::new(sx.w_lo, sx.w_hi);
+        let ptr = field.as_ptr();
+        // SAFETY: `hi ≥ lo` on every axis, so every node of the rows is at
+        // or below `last`, which is inside `field`.
+        let row = |ky: u32, kz: u32| unsafe {
+            wx.dot(ptr.add(ky as usize * nx + kz as usize * nxy + sx.lo as usize))
+        };
+        return sz.w_lo * (sy.w_lo * row(sy.lo, sz.lo) + sy.w_hi * row(sy.hi, sz.lo))
+            + sz.w_hi * (sy.w_lo * row(sy.lo, sz.hi) + sy.w_hi * row(sy.hi, sz.hi));
+    }
     let row = |ky: u32, kz: u32| {
         let base = ky as usize * nx + kz as usize * nxy;
         sx.w_lo * field[base + sx.lo as usize] + sx.w_hi * field[base + sx.hi as usize]
@@ -45,7 +69,7 @@ pub fn for_each_node(
 /// Add `value · S_ζ` to every node ζ of the parcel's support in `field`
 /// (Eq. 17 with `value = n V / Ω`, or the sums of Eq. 47). With a parcel's
 /// implicit coefficient as `value` this is the product rule, Eq. (19).
-#[inline]
+#[inline(always)]
 pub fn scatter(
     interp: &Interpolator,
     set: OperatorSet,
@@ -53,7 +77,56 @@ pub fn scatter(
     field: &mut [f64],
     value: f64,
 ) {
-    for_each_node(interp, set, st, |n, w| field[n] += w * value);
+    let ptr = field.as_mut_ptr();
+    // SAFETY: `for_each_row` checks that every node is inside `field`, and
+    // `field` is borrowed mutably for the whole call.
+    let paired = for_each_row(interp, set, st, 0..field.len(), |n, w| unsafe {
+        w.add_scaled(ptr.add(n), value)
+    });
+    if !paired {
+        for_each_node(interp, set, st, |n, w| field[n] += w * value);
+    }
+}
+
+/// Visit the four rows of two x-neighbours of the parcel's support in `set`
+/// (z outer, then y, as [`for_each_node`]): the index of each row's `lo`
+/// node and the x weights scaled by the row's `S_y · S_z`, so that row node
+/// `q` gets exactly the weight `for_each_node` gives it. Returns `false`,
+/// visiting nothing, when the x stencil is not two adjacent nodes (the
+/// centre set on a one-cell axis).
+///
+/// # Panics
+/// If a node of the support lies outside `allowed` (node indices grow with
+/// every axis's `lo` → `hi`, so checking the first and the last node covers
+/// all eight).
+#[inline(always)]
+pub(crate) fn for_each_row(
+    interp: &Interpolator,
+    set: OperatorSet,
+    st: &ParcelStencil,
+    allowed: std::ops::Range<usize>,
+    mut visit: impl FnMut(usize, RowWeights),
+) -> bool {
+    let [sx, sy, sz] = st.axes(set);
+    if sx.hi != sx.lo + 1 {
+        return false;
+    }
+    let d = interp.dims(set);
+    let (nx, nxy) = (d[0], d[0] * d[1]);
+    let first = sz.lo as usize * nxy + sy.lo as usize * nx + sx.lo as usize;
+    let last = sz.hi as usize * nxy + sy.hi as usize * nx + sx.hi as usize;
+    assert!(
+        first >= allowed.start && last < allowed.end && sy.hi >= sy.lo && sz.hi >= sz.lo,
+        "scatter outside the allowed nodes: a stencil of another grid, or parcels not grouped by cell layer"
+    );
+    let wx = RowWeights::new(sx.w_lo, sx.w_hi);
+    for (kz, wz) in [(sz.lo, sz.w_lo), (sz.hi, sz.w_hi)] {
+        for (ky, wy) in [(sy.lo, sy.w_lo), (sy.hi, sy.w_hi)] {
+            let base = ky as usize * nx + kz as usize * nxy;
+            visit(base + sx.lo as usize, wx.scaled(wy * wz));
+        }
+    }
+    true
 }
 
 /// Per face node of each face set, the multiplier of the top-hat flux

@@ -174,3 +174,43 @@ fn uniform_parcels_map_to_uniform_cell_fraction_up_to_the_walls() {
         assert!((t - expect).abs() < 1e-12 * expect, "{t} vs {expect}");
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// `scatter` and `gather` work on rows of two x-neighbours at once; they
+    /// must give bit for bit what the node-by-node definition (Eqs. 17 and
+    /// 20 over [`mppic_interp::for_each_node`]) gives, on every set, on
+    /// one-cell axes (where the row is one node), on faces, in the wall half
+    /// cells and for positions outside the box.
+    #[test]
+    fn paired_rows_match_the_node_by_node_definition(grid in grid_strategy(),
+        u in prop::array::uniform3(-0.2f64..=1.2), snap in prop::array::uniform3(any::<bool>()),
+        lattice in prop::array::uniform3(0u32..100), value in -3.0f64..3.0) {
+        let interp = Interpolator::new(&grid);
+        let p = position_in(&grid, u, snap, lattice);
+        let st = interp.stencil(p);
+        for set in OperatorSet::ALL {
+            let d = set.dims(&grid);
+            let len = d[0] * d[1] * d[2];
+            let field: Vec<f64> = (0..len).map(|i| 0.3 + 0.17 * (i % 11) as f64 - 0.01 * i as f64).collect();
+            let mut by_rows = field.clone();
+            scatter(&interp, set, &st, &mut by_rows, value);
+            let mut by_nodes = field.clone();
+            mppic_interp::for_each_node(&interp, set, &st, |n, w| by_nodes[n] += w * value);
+            for (a, b) in by_rows.iter().zip(&by_nodes) {
+                prop_assert_eq!(a.to_bits(), b.to_bits(), "{:?}: scatter {} against {}", set, a, b);
+            }
+            let [sx, sy, sz] = st.axes(set);
+            let (nx, nxy) = (d[0], d[0] * d[1]);
+            let row = |ky: u32, kz: u32| {
+                let base = ky as usize * nx + kz as usize * nxy;
+                sx.w_lo * field[base + sx.lo as usize] + sx.w_hi * field[base + sx.hi as usize]
+            };
+            let by_definition = sz.w_lo * (sy.w_lo * row(sy.lo, sz.lo) + sy.w_hi * row(sy.hi, sz.lo))
+                + sz.w_hi * (sy.w_lo * row(sy.lo, sz.hi) + sy.w_hi * row(sy.hi, sz.hi));
+            let gathered = gather(&interp, set, &st, &field);
+            prop_assert_eq!(gathered.to_bits(), by_definition.to_bits(), "{:?}: gather", set);
+        }
+    }
+}

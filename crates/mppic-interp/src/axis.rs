@@ -24,13 +24,6 @@ pub struct AxisMap {
     inv_h: f64,
     h: f64,
     cells: u32,
-    /// The last possible `lo` of the centre operator, `max(n, 2) − 2`.
-    centre_top: u32,
-    /// `hi − lo` of the centre operator: 1, or 0 on a one-cell axis.
-    centre_span: u32,
-    /// Multiplies the centre operator's fraction: 1, or 0 on a one-cell
-    /// axis (where the single centre node takes the whole weight).
-    centre_frac_scale: f64,
 }
 
 impl AxisMap {
@@ -45,9 +38,6 @@ impl AxisMap {
             inv_h: 1.0 / h,
             h,
             cells: cells as u32,
-            centre_top: cells.max(2) as u32 - 2,
-            centre_span: u32::from(cells > 1),
-            centre_frac_scale: if cells > 1 { 1.0 } else { 0.0 },
         }
     }
 
@@ -91,19 +81,29 @@ impl AxisMap {
     /// The centre operator for a position already in cell units.
     #[inline(always)]
     fn centre_of_unit(&self, u: f64) -> AxisStencil {
-        // One path for every position and every axis, the half cells at the
-        // walls and the one-cell axis being clamps and factors rather than
-        // branches: below the first centre `lo` clamps to 0 and `frac` to 0,
-        // past the last `lo` clamps to n − 2 and `frac` to 1, so the whole
-        // weight goes to the real node next to the wall (interior positions
-        // are untouched by either clamp); on a one-cell axis `lo = hi = 0`
-        // and `frac` is scaled to 0.
+        let n = self.cells;
+        if n == 1 {
+            return AxisStencil {
+                lo: 0,
+                hi: 0,
+                w_lo: 1.0,
+                w_hi: 0.0,
+            };
+        }
+        // One path for every position on an axis of two or more cells, the
+        // half cells at the walls being clamps rather than branches: below
+        // the first centre `lo` clamps to 0 and `frac` to 0, past the last
+        // `lo` clamps to n − 2 and `frac` to 1, so the whole weight goes to
+        // the real node next to the wall (interior positions are untouched
+        // by either clamp). The one-cell test above stays a branch: folding
+        // it into precomputed factors made the coloured scatter of
+        // `benches/map_and_back.rs` about 20 % slower.
         let s = u - 0.5;
-        let lo = (s.max(0.0) as u32).min(self.centre_top);
-        let frac = (s - lo as f64).clamp(0.0, 1.0) * self.centre_frac_scale;
+        let lo = (s.max(0.0) as u32).min(n - 2);
+        let frac = (s - lo as f64).clamp(0.0, 1.0);
         AxisStencil {
             lo,
-            hi: lo + self.centre_span,
+            hi: lo + 1,
             w_lo: 1.0 - frac,
             w_hi: frac,
         }

@@ -536,17 +536,20 @@ impl FluidSolver {
         let mut first_rhs_norm = f64::NAN;
         for outer in 1..=self.settings.outer_iterations.max(1) {
             report.outer_iterations = outer;
-            // Momentum with the current pressure → u*.
-            for a in 0..3 {
-                let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
-                let set = &mut self.sets[a];
+            // Momentum with the current pressure → u*, the three components
+            // at once (independent systems).
+            let momentum_control = &self.settings.momentum;
+            let pressure = state.pressure.as_slice();
+            let solved = each_component(&mut self.sets, &mut state.velocity, |set, u| {
                 // After the first outer iteration the last residual check
                 // already built ∇p and the right-hand side for this u and p.
                 if set.fresh_scale.is_none() {
-                    set.pressure_gradient(state.pressure.as_slice());
+                    set.pressure_gradient(pressure);
                     set.build_rhs(u, blend);
                 }
-                let (it, ok) = set.solve_momentum(u, &self.settings.momentum);
+                set.solve_momentum(u, momentum_control)
+            });
+            for (a, (it, ok)) in solved.into_iter().enumerate() {
                 report.momentum_iterations[a] += it;
                 all_solves_ok &= ok;
             }
@@ -581,12 +584,13 @@ impl FluidSolver {
             // Outer residual with the corrected fields.
             let mut num = 0.0f64;
             let mut den = 0.0f64;
-            for a in 0..3 {
-                let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
-                let set = &mut self.sets[a];
-                set.pressure_gradient(state.pressure.as_slice());
+            let pressure = state.pressure.as_slice();
+            let residuals = each_component(&mut self.sets, &mut state.velocity, |set, u| {
+                set.pressure_gradient(pressure);
                 set.build_rhs(u, blend);
-                let (n, d) = set.residual(u);
+                set.residual(u)
+            });
+            for (n, d) in residuals {
                 num = num.max(n);
                 den = den.max(d);
             }
@@ -777,6 +781,29 @@ impl FluidSolver {
 /// correction may leave (see [`correction_control`]): a tenth, so the
 /// divergence left over the whole outer loop stays within the first's.
 const LATER_CORRECTION_SHARE: f64 = 0.1;
+
+/// Runs `work` on the three face sets, each with its velocity component,
+/// the three at once on rayon's threads: the momentum systems of x, y and z
+/// share nothing they write, and each runs its own work in order, so the
+/// results are the same bits for any thread count. Results come back in
+/// axis order.
+fn each_component<R: Send>(
+    sets: &mut [FaceSet; 3],
+    velocity: &mut mppic_grid::FaceFields,
+    work: impl Fn(&mut FaceSet, &mut [f64]) -> R + Sync,
+) -> [R; 3] {
+    let [set_x, set_y, set_z] = sets;
+    let (u_x, u_y, u_z) = (
+        velocity.x.as_mut_slice(),
+        velocity.y.as_mut_slice(),
+        velocity.z.as_mut_slice(),
+    );
+    let ((r_x, r_y), r_z) = rayon::join(
+        || rayon::join(|| work(set_x, u_x), || work(set_y, u_y)),
+        || work(set_z, u_z),
+    );
+    [r_x, r_y, r_z]
+}
 
 /// The controls of one pressure-correction solve in the outer loop.
 ///

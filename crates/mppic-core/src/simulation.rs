@@ -35,7 +35,9 @@ use mppic_fluid::{
 };
 use mppic_grid::{Axis, BoundaryLayout, CellField, FaceFields, Grid, Location};
 use mppic_interp::coloured::Target;
-use mppic_interp::{gather, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet};
+use mppic_interp::{
+    gather, gather_many, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet,
+};
 use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law};
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, InjectorState};
 use mppic_particles::ledger::MassLedger;
@@ -847,8 +849,11 @@ impl Simulation {
                     for (i, u_tilde) in tilde.iter_mut().enumerate() {
                         let n = part * per_part + i;
                         let st = interp.stencil(parcels.position[n]);
-                        let uf = gather_faces(interp, &st, &fluid.velocity);
-                        let gp = gather_faces(interp, &st, &fluid.pressure_gradient);
+                        let [uf, gp] = gather_faces_many(
+                            interp,
+                            &st,
+                            [&fluid.velocity, &fluid.pressure_gradient],
+                        );
                         let rho = species[parcels.species[n] as usize].density;
                         let u = drag_velocity(parcels.velocity[n], rho, drag[n], uf, gp, &step);
                         *u_tilde = u;
@@ -949,11 +954,18 @@ impl Simulation {
                     let known = predicted.map(|tilde| tilde[n]);
                     let mut gathered = match known {
                         Some(_) => Gathered::default(),
-                        None => Gathered {
-                            fluid_velocity: gather_faces(interp, &st, &fluid.velocity),
-                            pressure_gradient: gather_faces(interp, &st, &fluid.pressure_gradient),
-                            ..Gathered::default()
-                        },
+                        None => {
+                            let [fluid_velocity, pressure_gradient] = gather_faces_many(
+                                interp,
+                                &st,
+                                [&fluid.velocity, &fluid.pressure_gradient],
+                            );
+                            Gathered {
+                                fluid_velocity,
+                                pressure_gradient,
+                                ..Gathered::default()
+                            }
+                        }
                     };
                     let stage = stress.map(|s| {
                         gathered.stress_gradient = gather_faces(interp, &st, &s.gradient);
@@ -1286,9 +1298,38 @@ impl Simulation {
 /// Smallest θf the drag sees (θf^−2.65 stays finite past close pack).
 const MIN_FLUID_FRACTION: f64 = 0.05;
 
+/// Several staggered vector fields at one parcel ([`gather_faces`] of each,
+/// the same bits), each face set's stencil worked out once for all of them.
+#[inline(always)]
+pub fn gather_faces_many<const K: usize>(
+    interp: &Interpolator,
+    st: &mppic_interp::ParcelStencil,
+    fields: [&FaceFields; K],
+) -> [DVec3; K] {
+    let x = gather_many(
+        interp,
+        OperatorSet::Face(Axis::X),
+        st,
+        fields.map(|f| f.x.as_slice()),
+    );
+    let y = gather_many(
+        interp,
+        OperatorSet::Face(Axis::Y),
+        st,
+        fields.map(|f| f.y.as_slice()),
+    );
+    let z = gather_many(
+        interp,
+        OperatorSet::Face(Axis::Z),
+        st,
+        fields.map(|f| f.z.as_slice()),
+    );
+    std::array::from_fn(|k| DVec3::new(x[k], y[k], z[k]))
+}
+
 /// The staggered vector field at a parcel: each component from its own face
 /// set (Eqs. 20, 22).
-#[inline]
+#[inline(always)]
 pub fn gather_faces(
     interp: &Interpolator,
     st: &mppic_interp::ParcelStencil,

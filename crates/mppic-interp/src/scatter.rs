@@ -44,6 +44,49 @@ pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field
         + sz.w_hi * (sy.w_lo * row(sy.lo, sz.hi) + sy.w_hi * row(sy.hi, sz.hi))
 }
 
+/// [`gather`] of several fields of one set at one parcel: the stencil's
+/// node indices and weights are worked out once and each field is read
+/// with them. Each result is the same bits as [`gather`] of that field.
+///
+/// # Panics
+/// If the support reaches past the end of any of the fields.
+#[inline(always)]
+pub fn gather_many<const K: usize>(
+    interp: &Interpolator,
+    set: OperatorSet,
+    st: &ParcelStencil,
+    fields: [&[f64]; K],
+) -> [f64; K] {
+    let [sx, sy, sz] = st.axes(set);
+    if sx.hi != sx.lo + 1 {
+        return fields.map(|f| gather(interp, set, st, f));
+    }
+    let d = interp.dims(set);
+    let (nx, nxy) = (d[0], d[0] * d[1]);
+    let last = sz.hi as usize * nxy + sy.hi as usize * nx + sx.hi as usize;
+    let shortest = fields.iter().map(|f| f.len()).min().unwrap_or(usize::MAX);
+    assert!(
+        last < shortest && sy.hi >= sy.lo && sz.hi >= sz.lo,
+        "gather: the support leaves the field (a stencil of another grid?)"
+    );
+    let wx = RowWeights::new(sx.w_lo, sx.w_hi);
+    let row_start = |ky: u32, kz: u32| ky as usize * nx + kz as usize * nxy + sx.lo as usize;
+    let rows = [
+        row_start(sy.lo, sz.lo),
+        row_start(sy.hi, sz.lo),
+        row_start(sy.lo, sz.hi),
+        row_start(sy.hi, sz.hi),
+    ];
+    fields.map(|field| {
+        let ptr = field.as_ptr();
+        // SAFETY: every row's two nodes are at or below `last`, which is
+        // inside every field (checked above).
+        let row = |r: usize| unsafe { wx.dot(ptr.add(rows[r])) };
+        sz.w_lo * (sy.w_lo * row(0) + sy.w_hi * row(1))
+            + sz.w_hi * (sy.w_lo * row(2) + sy.w_hi * row(3))
+    })
+}
+
 /// Visit the 8 nodes of the parcel's support in `set` with their weights
 /// S_ζ (Eq. 11). Duplicate nodes on one-cell axes come with weight 0.
 #[inline(always)]

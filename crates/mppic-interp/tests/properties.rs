@@ -5,7 +5,7 @@
 
 use glam::DVec3;
 use mppic_grid::{Axis, Grid};
-use mppic_interp::{gather, scatter, Interpolator, OperatorSet};
+use mppic_interp::{gather, gather_many, scatter, Interpolator, OperatorSet};
 use proptest::prelude::*;
 
 fn grid_strategy() -> impl Strategy<Value = Grid> {
@@ -211,6 +211,12 @@ proptest! {
                 + sz.w_hi * (sy.w_lo * row(sy.lo, sz.hi) + sy.w_hi * row(sy.hi, sz.hi));
             let gathered = gather(&interp, set, &st, &field);
             prop_assert_eq!(gathered.to_bits(), by_definition.to_bits(), "{:?}: gather", set);
+            // Several fields through one stencil: each as gathered alone.
+            let other: Vec<f64> = field.iter().map(|v| 1.0 / (1.5 + v.abs())).collect();
+            let [first, second] = gather_many(&interp, set, &st, [&field, &other]);
+            prop_assert_eq!(first.to_bits(), gathered.to_bits(), "{:?}: gather_many", set);
+            let alone = gather(&interp, set, &st, &other);
+            prop_assert_eq!(second.to_bits(), alone.to_bits(), "{:?}: gather_many", set);
         }
     }
 }

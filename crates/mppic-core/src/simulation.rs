@@ -38,7 +38,7 @@ use mppic_interp::coloured::Target;
 use mppic_interp::{
     gather, gather_many, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet,
 };
-use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law};
+use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law, DRAG_LANES};
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, InjectorState};
 use mppic_particles::ledger::MassLedger;
 use mppic_particles::parcels::{cell_index_of, particle_volume};
@@ -656,17 +656,25 @@ impl Simulation {
             .par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, out)| {
-                for (i, d) in out.iter_mut().enumerate() {
-                    let n = c * CHUNK + i;
-                    let st = interp.stencil(parcels.position[n]);
-                    let uf = gather_faces(interp, &st, velocity);
-                    let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
-                    *d = law.coefficient(&DragInputs {
-                        particle_density: species[parcels.species[n] as usize].density,
-                        radius: parcels.radius[n],
-                        fluid_fraction: (1.0 - theta_p).max(MIN_FLUID_FRACTION),
-                        slip_speed: (uf - parcels.velocity[n]).length(),
+                // Blocks of DRAG_LANES parcels: gather their inputs, then
+                // one call of the law. A short last block repeats its last
+                // parcel, so every parcel goes through the same code.
+                for (b, block) in out.chunks_mut(DRAG_LANES).enumerate() {
+                    let first = c * CHUNK + b * DRAG_LANES;
+                    let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
+                        let n = first + l.min(block.len() - 1);
+                        let st = interp.stencil(parcels.position[n]);
+                        let uf = gather_faces(interp, &st, velocity);
+                        let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
+                        DragInputs {
+                            particle_density: species[parcels.species[n] as usize].density,
+                            radius: parcels.radius[n],
+                            fluid_fraction: (1.0 - theta_p).max(MIN_FLUID_FRACTION),
+                            slip_speed: (uf - parcels.velocity[n]).length(),
+                        }
                     });
+                    let d = law.coefficients(&inputs);
+                    block.copy_from_slice(&d[..block.len()]);
                 }
             });
     }

@@ -82,12 +82,25 @@ pub struct DragInputs {
     pub slip_speed: f64,
 }
 
+/// How many parcels [`DragLaw::coefficients`] takes at once.
+pub const DRAG_LANES: usize = 8;
+
 /// One drag law: the coefficient D (1/s) of a parcel. Implementations are
 /// small `Copy` values with the fluid properties folded in.
 pub trait DragLaw: Copy + Send + Sync {
     /// The drag coefficient D (1/s), finite and ≥ 0 for finite inputs with
     /// positive density and radius.
     fn coefficient(&self, p: &DragInputs) -> f64;
+
+    /// D (1/s) of [`DRAG_LANES`] parcels at once, each the same bits as
+    /// [`DragLaw::coefficient`] of that parcel. A pass over many parcels
+    /// gathers their inputs a block at a time and calls this, so that the
+    /// law's arithmetic runs apart from the interpolation (and, where a law
+    /// has one, in SIMD lanes).
+    #[inline]
+    fn coefficients(&self, p: &[DragInputs; DRAG_LANES]) -> [f64; DRAG_LANES] {
+        p.map(|p| self.coefficient(&p))
+    }
 }
 
 /// The paper's drag, Eqs. (29)–(31), with Schiller–Naumann's 0.15 (see

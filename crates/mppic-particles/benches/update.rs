@@ -2,11 +2,13 @@
 //! walls) for 10⁶ parcels, structure of arrays against array of structures.
 //! Gathered values are synthetic: read from a small cell table indexed by a
 //! parcel's cell, standing in for the interpolation the coupling loop fuses.
+//! The drag law takes the parcels eight at a time (`DragLaw::coefficients`),
+//! as the simulation's drag pass does.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use glam::DVec3;
 use mppic_grid::{BoundaryLayout, Grid};
-use mppic_particles::drag::{DragInputs, DragLaw, Snider2001Law};
+use mppic_particles::drag::{DragInputs, DragLaw, Snider2001Law, DRAG_LANES};
 use mppic_particles::parcels::cell_index_of;
 use mppic_particles::update::{
     update_velocity, Gathered, MeanVelocity, ParcelProperties, StepConstants, StressLimiter,
@@ -96,35 +98,56 @@ fn setup() -> (Setup, Parcels) {
     (s, parcels)
 }
 
+/// The drag inputs of one parcel, read from its cell's synthetic gather.
 #[inline(always)]
-fn one(s: &Setup, x: DVec3, u: DVec3, radius: f64) -> (DVec3, DVec3) {
+fn drag_inputs(s: &Setup, x: DVec3, u: DVec3, radius: f64) -> DragInputs {
     let g = &s.table[cell_index_of(&s.grid, x)];
-    let d = s.law.coefficient(&DragInputs {
+    DragInputs {
         particle_density: 2500.0,
         radius,
         fluid_fraction: 1.0 - g.volume_fraction,
         slip_speed: (g.fluid_velocity - u).length(),
+    }
+}
+
+/// Up to `DRAG_LANES` parcels, as the simulation takes them: the drag law
+/// once for the block (a short block repeats its last parcel), then each
+/// parcel's velocity update, move and walls.
+#[inline(always)]
+fn block(s: &Setup, x: &mut [DVec3], u: &mut [DVec3], radius: &[f64]) {
+    let last = x.len() - 1;
+    let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
+        let k = l.min(last);
+        drag_inputs(s, x[k], u[k], radius[k])
     });
-    let un = update_velocity(
-        u,
-        ParcelProperties {
-            density: 2500.0,
-            radius,
-        },
-        d,
-        g,
-        &s.step,
-        Some(&s.stage),
-    );
-    let (xn, vn, _) = move_parcel(&s.grid, &s.layout, &s.walls, x, un, s.step.dt);
-    (xn, vn)
+    let drag = s.law.coefficients(&inputs);
+    for k in 0..x.len() {
+        let g = &s.table[cell_index_of(&s.grid, x[k])];
+        let un = update_velocity(
+            u[k],
+            ParcelProperties {
+                density: 2500.0,
+                radius: radius[k],
+            },
+            drag[k],
+            g,
+            &s.step,
+            Some(&s.stage),
+        );
+        let (xn, vn, _) = move_parcel(&s.grid, &s.layout, &s.walls, x[k], un, s.step.dt);
+        x[k] = xn;
+        u[k] = vn;
+    }
 }
 
 fn soa(s: &Setup, p: &mut Parcels) {
-    for i in 0..p.len() {
-        let (x, v) = one(s, p.position[i], p.velocity[i], p.radius[i]);
-        p.position[i] = x;
-        p.velocity[i] = v;
+    for ((x, v), r) in p
+        .position
+        .chunks_mut(DRAG_LANES)
+        .zip(p.velocity.chunks_mut(DRAG_LANES))
+        .zip(p.radius.chunks(DRAG_LANES))
+    {
+        block(s, x, v, r);
     }
 }
 
@@ -137,19 +160,41 @@ fn soa_parallel(s: &Setup, p: &mut Parcels) {
         .zip(p.velocity.par_chunks_mut(CHUNK))
         .zip(p.radius.par_chunks(CHUNK))
         .for_each(|((x, v), r)| {
-            for i in 0..x.len() {
-                let (xn, vn) = one(s, x[i], v[i], r[i]);
-                x[i] = xn;
-                v[i] = vn;
+            for ((x, v), r) in x
+                .chunks_mut(DRAG_LANES)
+                .zip(v.chunks_mut(DRAG_LANES))
+                .zip(r.chunks(DRAG_LANES))
+            {
+                block(s, x, v, r);
             }
         });
 }
 
 fn aos(s: &Setup, p: &mut [ParcelAos]) {
-    for q in p.iter_mut() {
-        let (x, v) = one(s, q.position, q.velocity, q.radius);
-        q.position = x;
-        q.velocity = v;
+    for q in p.chunks_mut(DRAG_LANES) {
+        let last = q.len() - 1;
+        let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
+            let r = &q[l.min(last)];
+            drag_inputs(s, r.position, r.velocity, r.radius)
+        });
+        let drag = s.law.coefficients(&inputs);
+        for (k, r) in q.iter_mut().enumerate() {
+            let g = &s.table[cell_index_of(&s.grid, r.position)];
+            let un = update_velocity(
+                r.velocity,
+                ParcelProperties {
+                    density: 2500.0,
+                    radius: r.radius,
+                },
+                drag[k],
+                g,
+                &s.step,
+                Some(&s.stage),
+            );
+            let (xn, vn, _) = move_parcel(&s.grid, &s.layout, &s.walls, r.position, un, s.step.dt);
+            r.position = xn;
+            r.velocity = vn;
+        }
     }
 }
 
@@ -198,14 +243,17 @@ fn bench(c: &mut Criterion) {
     g.bench_function("drag_law", |b| {
         b.iter(|| {
             let mut acc = 0.0;
-            for i in 0..N {
-                let gv = &s.table[cell_index_of(&s.grid, parcels.position[i])];
-                acc += s.law.coefficient(&DragInputs {
-                    particle_density: 2500.0,
-                    radius: parcels.radius[i],
-                    fluid_fraction: 1.0 - gv.volume_fraction,
-                    slip_speed: (gv.fluid_velocity - parcels.velocity[i]).length(),
+            for first in (0..N).step_by(DRAG_LANES) {
+                let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
+                    let i = (first + l).min(N - 1);
+                    drag_inputs(
+                        &s,
+                        parcels.position[i],
+                        parcels.velocity[i],
+                        parcels.radius[i],
+                    )
                 });
+                acc += s.law.coefficients(&inputs).iter().sum::<f64>();
             }
             black_box(acc)
         })

@@ -120,27 +120,54 @@ pub struct Snider2001Law {
 }
 
 impl DragLaw for Snider2001Law {
+    /// One parcel through the same eight-lane code as
+    /// [`DragLaw::coefficients`] (the parcel in every lane), so that a
+    /// single D is the same bits as the simulation's.
     #[inline]
     fn coefficient(&self, p: &DragInputs) -> f64 {
-        let h = hindrance(p.fluid_fraction);
-        let re = reynolds_number(
-            self.fluid_density,
-            self.fluid_viscosity,
-            p.radius,
-            p.slip_speed,
-        );
-        if re < NEWTON_REYNOLDS {
-            let stokes = 4.5 * self.fluid_viscosity / (p.particle_density * p.radius * p.radius);
-            // Re^0.687 as exp(0.687 ln Re); Re = 0 gives 0, never NaN.
-            let correction = if re > 0.0 {
-                (0.687 * re.ln()).exp()
-            } else {
-                0.0
-            };
-            stokes * h * (1.0 + 0.15 * correction)
+        self.coefficients(&[*p; DRAG_LANES])[0]
+    }
+
+    /// Eight parcels in SIMD lanes (`wide::f64x8`: SSE2 on plain x86_64).
+    /// θf^−2.65 and Re^0.687 are `exp(a ln x)` with `wide`'s `ln` and
+    /// `exp`, which agree with the standard library's to 33 ULP at most
+    /// (4·10⁻¹⁵ relative) over θf ∈ [0.01, 1] and Re ∈ (0, 1000); at θf = 1
+    /// the hindrance is exactly 1, at Re = 0 the correction exactly 0. Each
+    /// lane is computed on its own, so a parcel's D does not depend on its
+    /// neighbours in the block.
+    #[inline]
+    fn coefficients(&self, p: &[DragInputs; DRAG_LANES]) -> [f64; DRAG_LANES] {
+        use wide::f64x8;
+        let lanes = |f: fn(&DragInputs) -> f64| f64x8::from(p.map(|q| f(&q)));
+        let density = lanes(|q| q.particle_density);
+        let radius = lanes(|q| q.radius);
+        let fluid_fraction = lanes(|q| q.fluid_fraction);
+        let slip = lanes(|q| q.slip_speed);
+        let s = f64x8::splat;
+        let one = s(1.0);
+        let zero = s(0.0);
+        // Hindrance θf^−2.65, θf clamped as in `hindrance` (NaN → 1).
+        let clamped = fluid_fraction.fast_max(s(MIN_FLUID_FRACTION)).fast_min(one);
+        let h = (s(-HINDRANCE_EXPONENT) * clamped.ln()).exp();
+        let h = fluid_fraction.is_nan().select(one, h);
+        let (rho_f, mu_f) = (s(self.fluid_density), s(self.fluid_viscosity));
+        // Eq. (31).
+        let re = s(2.0) * rho_f * slip * radius / mu_f;
+        let stokes = s(4.5) * mu_f / (density * radius * radius);
+        // Re^0.687 as exp(0.687 ln Re); Re = 0 gives 0, never NaN.
+        let correction = (s(0.687) * re.ln()).exp();
+        let correction = re.simd_gt(zero).select(correction, zero);
+        let below = stokes * h * (one + s(0.15) * correction);
+        // Re < 1000 in every lane is the usual case; otherwise (or for a
+        // NaN Re, as in the scalar branch) Cd = 0.44 θf^−2.65.
+        let stokes_side = re.simd_lt(s(NEWTON_REYNOLDS));
+        let d = if stokes_side.all() {
+            below
         } else {
-            0.44 * h * 0.375 * (self.fluid_density / p.particle_density) * p.slip_speed / p.radius
-        }
+            let above = s(0.44) * h * s(0.375) * (rho_f / density) * slip / radius;
+            stokes_side.select(below, above)
+        };
+        d.to_array()
     }
 }
 
@@ -321,5 +348,80 @@ mod tests {
         assert!(DragModel::Constant { coefficient: -1.0 }
             .validate(&AIR)
             .is_err());
+    }
+
+    /// The paper's D with the standard library's `ln`/`exp`: the reference
+    /// the eight-lane kernel is held to.
+    fn snider_by_std(law: &Snider2001Law, p: &DragInputs) -> f64 {
+        let h = hindrance(p.fluid_fraction);
+        let re = reynolds_number(
+            law.fluid_density,
+            law.fluid_viscosity,
+            p.radius,
+            p.slip_speed,
+        );
+        if re < NEWTON_REYNOLDS {
+            let stokes = 4.5 * law.fluid_viscosity / (p.particle_density * p.radius * p.radius);
+            let correction = if re > 0.0 {
+                (0.687 * re.ln()).exp()
+            } else {
+                0.0
+            };
+            stokes * h * (1.0 + 0.15 * correction)
+        } else {
+            0.44 * h * 0.375 * (law.fluid_density / p.particle_density) * p.slip_speed / p.radius
+        }
+    }
+
+    #[test]
+    fn eight_lane_law_agrees_with_the_standard_library() {
+        let law = Snider2001Law {
+            fluid_density: AIR.density,
+            fluid_viscosity: AIR.viscosity,
+        };
+        let mut worst = 0.0f64;
+        // θf from past close pack to clear fluid; slips from 0 through the
+        // Newton branch (Re = 1000 at about 30 m/s here).
+        for i in 0..=200 {
+            let theta_f = 0.005 + 0.995 * i as f64 / 200.0;
+            for slip in [
+                0.0, 1e-9, 1e-4, 0.01, 0.1, 0.5, 1.0, 3.0, 10.0, 29.0, 29.74, 30.0, 80.0,
+            ] {
+                let p = inputs(slip, theta_f);
+                let d = law.coefficient(&p);
+                let reference = snider_by_std(&law, &p);
+                worst = worst.max((d - reference).abs() / reference);
+            }
+        }
+        assert!(worst < 1e-14, "largest relative difference {worst:e}");
+        // θf = 1 and no slip: exactly the Stokes value, hindrance 1, no
+        // Reynolds correction.
+        let stokes = 4.5 * AIR.viscosity / (2500.0 * 3e-4 * 3e-4);
+        assert_eq!(law.coefficient(&inputs(0.0, 1.0)), stokes);
+    }
+
+    proptest::proptest! {
+        /// A parcel's D does not depend on where it sits in a block or on
+        /// the parcels beside it (so not on the order of the parcels, the
+        /// chunking or the thread count).
+        #[test]
+        fn a_lane_does_not_see_its_neighbours(
+            theta_f in proptest::collection::vec(0.0f64..1.2, 8),
+            slip in proptest::collection::vec(0.0f64..60.0, 8),
+            radius in proptest::collection::vec(1e-5f64..1e-3, 8),
+            lane in 0usize..8,
+        ) {
+            let law = Snider2001Law { fluid_density: AIR.density, fluid_viscosity: AIR.viscosity };
+            let block: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| DragInputs {
+                particle_density: 2500.0,
+                radius: radius[l],
+                fluid_fraction: theta_f[l],
+                slip_speed: slip[l],
+            });
+            let d = law.coefficients(&block);
+            let alone = law.coefficient(&block[lane]);
+            proptest::prop_assert_eq!(d[lane].to_bits(), alone.to_bits());
+            proptest::prop_assert!(d[lane].is_finite() && d[lane] > 0.0);
+        }
     }
 }

@@ -5,13 +5,14 @@
 //! stencil spans two nodes (`hi = lo + 1`: every face set along x, and the
 //! centre set on an axis of two or more cells). A scatter then reads, adds
 //! and writes each pair with one 128-bit load and store instead of two, and a
-//! gather loads each pair once. On x86_64 this uses SSE2, which every x86_64
-//! processor has; elsewhere it is the same arithmetic on two scalars.
+//! gather loads each pair once and works on two rows per operation. On
+//! x86_64 this uses SSE2, which every x86_64 processor has; elsewhere it is
+//! the same arithmetic on scalars.
 //!
 //! The arithmetic is exactly that of the scalar loops it replaces (the same
 //! products in the same order, `lo` before `hi` in every sum), so results
-//! are bit-for-bit those of [`crate::for_each_node`] and of a scalar gather;
-//! `tests/conservation.rs` and the crate's unit tests check it.
+//! are bit-for-bit those of [`crate::for_each_node`] and of the scalar
+//! gather formula; `tests/properties.rs` checks both.
 
 /// The x-direction weights `(w_lo, w_hi)` of one stencil row, scaled.
 #[derive(Debug, Clone, Copy)]
@@ -70,23 +71,43 @@ impl RowWeights {
         }
     }
 
-    /// `w_lo · node[0] + w_hi · node[1]`.
+    /// The trilinear sum over four rows of two nodes each (Eq. 20):
+    /// `wz_lo (wy_lo r0 + wy_hi r1) + wz_hi (wy_lo r2 + wy_hi r3)` with
+    /// `r_k = w_lo · row_k[0] + w_hi · row_k[1]`, rows in the order
+    /// (y lo, z lo), (y hi, z lo), (y lo, z hi), (y hi, z hi). Two rows share
+    /// each 128-bit operation; every product and sum is the one the scalar
+    /// formula makes, in the same order.
     ///
     /// # Safety
-    /// `node` and `node + 1` must be valid for reads.
+    /// Each `rows[k]` and `rows[k] + 1` must be valid for reads.
     #[inline(always)]
-    pub(crate) unsafe fn dot(self, node: *const f64) -> f64 {
+    pub(crate) unsafe fn trilinear(
+        self,
+        rows: [*const f64; 4],
+        wy: (f64, f64),
+        wz: (f64, f64),
+    ) -> f64 {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the caller guarantees both nodes; SSE2 is baseline.
+        // SAFETY: the caller guarantees the rows; SSE2 is baseline.
         unsafe {
             use std::arch::x86_64::*;
-            let product = _mm_mul_pd(self.lanes, _mm_loadu_pd(node));
-            _mm_cvtsd_f64(_mm_add_sd(product, _mm_unpackhi_pd(product, product)))
+            let p = rows.map(|r| _mm_mul_pd(self.lanes, _mm_loadu_pd(r)));
+            // (r0, r2) and (r1, r3): lo + hi of each product.
+            let even = _mm_add_pd(_mm_unpacklo_pd(p[0], p[2]), _mm_unpackhi_pd(p[0], p[2]));
+            let odd = _mm_add_pd(_mm_unpacklo_pd(p[1], p[3]), _mm_unpackhi_pd(p[1], p[3]));
+            // (t0, t1) = wy_lo (r0, r2) + wy_hi (r1, r3).
+            let t = _mm_add_pd(
+                _mm_mul_pd(_mm_set1_pd(wy.0), even),
+                _mm_mul_pd(_mm_set1_pd(wy.1), odd),
+            );
+            let z = _mm_mul_pd(_mm_set_pd(wz.1, wz.0), t);
+            _mm_cvtsd_f64(_mm_add_sd(z, _mm_unpackhi_pd(z, z)))
         }
         #[cfg(not(target_arch = "x86_64"))]
-        // SAFETY: the caller guarantees both nodes.
+        // SAFETY: the caller guarantees the rows.
         unsafe {
-            self.lanes[0] * *node + self.lanes[1] * *node.add(1)
+            let r = rows.map(|row| self.lanes[0] * *row + self.lanes[1] * *row.add(1));
+            wz.0 * (wy.0 * r[0] + wy.1 * r[1]) + wz.1 * (wy.0 * r[2] + wy.1 * r[3])
         }
     }
 }

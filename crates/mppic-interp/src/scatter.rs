@@ -31,10 +31,16 @@ pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field
         // SAFETY: `hi ≥ lo` on every axis, so every node of the rows is at
         // or below `last`, which is inside `field`.
         let row = |ky: u32, kz: u32| unsafe {
-            wx.dot(ptr.add(ky as usize * nx + kz as usize * nxy + sx.lo as usize))
+            ptr.add(ky as usize * nx + kz as usize * nxy + sx.lo as usize)
         };
-        return sz.w_lo * (sy.w_lo * row(sy.lo, sz.lo) + sy.w_hi * row(sy.hi, sz.lo))
-            + sz.w_hi * (sy.w_lo * row(sy.lo, sz.hi) + sy.w_hi * row(sy.hi, sz.hi));
+        let rows = [
+            row(sy.lo, sz.lo),
+            row(sy.hi, sz.lo),
+            row(sy.lo, sz.hi),
+            row(sy.hi, sz.hi),
+        ];
+        // SAFETY: as above.
+        return unsafe { wx.trilinear(rows, (sy.w_lo, sy.w_hi), (sz.w_lo, sz.w_hi)) };
     }
     let row = |ky: u32, kz: u32| {
         let base = ky as usize * nx + kz as usize * nxy;
@@ -81,9 +87,13 @@ pub fn gather_many<const K: usize>(
         let ptr = field.as_ptr();
         // SAFETY: every row's two nodes are at or below `last`, which is
         // inside every field (checked above).
-        let row = |r: usize| unsafe { wx.dot(ptr.add(rows[r])) };
-        sz.w_lo * (sy.w_lo * row(0) + sy.w_hi * row(1))
-            + sz.w_hi * (sy.w_lo * row(2) + sy.w_hi * row(3))
+        unsafe {
+            wx.trilinear(
+                rows.map(|r| ptr.add(r)),
+                (sy.w_lo, sy.w_hi),
+                (sz.w_lo, sz.w_hi),
+            )
+        }
     })
 }
 

@@ -53,6 +53,8 @@ pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field
 /// [`gather`] of several fields of one set at one parcel: the stencil's
 /// node indices and weights are worked out once and each field is read
 /// with them. Each result is the same bits as [`gather`] of that field.
+/// (`gather` is not written as this with one field: measured, that made
+/// the gather of `benches/map_and_back.rs` about a third slower.)
 ///
 /// # Panics
 /// If the support reaches past the end of any of the fields.

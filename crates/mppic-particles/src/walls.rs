@@ -131,6 +131,12 @@ pub fn move_parcel(
     let mut x = position.clamp(lo, hi);
     let mut v = velocity;
     let mut rem = (velocity * dt).clamp(DVec3::splat(-f64::MAX), DVec3::splat(f64::MAX));
+    // Most parcels end the step strictly inside the box: no crossing to
+    // look for (the loop below would return this same `x + rem`).
+    let end = x + rem;
+    if end.cmpgt(lo).all() && end.cmplt(hi).all() {
+        return (end, v, MoveOutcome::Inside);
+    }
     let (lo_a, hi_a) = (lo.to_array(), hi.to_array());
     for _ in 0..MAX_CROSSINGS {
         let end = (x + rem).to_array();

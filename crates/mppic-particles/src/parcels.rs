@@ -311,14 +311,6 @@ impl Parcels {
             None => Ok(()),
         }
     }
-
-    fn resize_like(&mut self, len: usize) {
-        self.position.resize(len, DVec3::ZERO);
-        self.velocity.resize(len, DVec3::ZERO);
-        self.radius.resize(len, 0.0);
-        self.count.resize(len, 0.0);
-        self.species.resize(len, 0);
-    }
 }
 
 /// Linear index of the cell holding `p` (x fastest), nearest cell for a point
@@ -356,7 +348,28 @@ pub struct CellSort {
     cursor: Vec<usize>,
     /// For each sorted slot, the parcel that goes there.
     source: Vec<u32>,
-    scratch: Parcels,
+    /// One array of each element type, reused for every parcel array of
+    /// that type in turn (so the sort holds one vector array, not a second
+    /// copy of every parcel: 34 B per parcel instead of 66).
+    scratch_vectors: Vec<DVec3>,
+    scratch_scalars: Vec<f64>,
+    scratch_species: Vec<u16>,
+}
+
+/// `into[t] = from[source[t]]` for every slot, in parallel chunks, then
+/// `from` and `into` swapped: `from` ends up sorted and `into` holds the old
+/// order (free for the next array of the same type).
+fn permute<T: Copy + Default + Send + Sync>(from: &mut Vec<T>, into: &mut Vec<T>, source: &[u32]) {
+    into.resize(from.len(), T::default());
+    let old = &*from;
+    into.par_chunks_mut(SORT_CHUNK)
+        .zip(source.par_chunks(SORT_CHUNK))
+        .for_each(|(out, slots)| {
+            for (o, &i) in out.iter_mut().zip(slots) {
+                *o = old[i as usize];
+            }
+        });
+    std::mem::swap(from, into);
 }
 
 /// Parcels per chunk of the sort's parallel passes.
@@ -404,32 +417,23 @@ impl CellSort {
             self.cursor[c as usize] += 1;
             self.source[d] = i as u32;
         }
-        self.scratch.resize_like(len);
-        let s = &mut self.scratch;
-        let (from, source) = (&*parcels, &self.source);
-        s.position
-            .par_chunks_mut(SORT_CHUNK)
-            .zip(s.velocity.par_chunks_mut(SORT_CHUNK))
-            .zip(s.radius.par_chunks_mut(SORT_CHUNK))
-            .zip(s.count.par_chunks_mut(SORT_CHUNK))
-            .zip(s.species.par_chunks_mut(SORT_CHUNK))
-            .enumerate()
-            .for_each(|(chunk, ((((x, v), r), n), k))| {
-                let slots = &source[chunk * SORT_CHUNK..chunk * SORT_CHUNK + x.len()];
-                for (t, &i) in slots.iter().enumerate() {
-                    let i = i as usize;
-                    x[t] = from.position[i];
-                    v[t] = from.velocity[i];
-                    r[t] = from.radius[i];
-                    n[t] = from.count[i];
-                    k[t] = from.species[i];
-                }
-            });
-        std::mem::swap(&mut parcels.position, &mut s.position);
-        std::mem::swap(&mut parcels.velocity, &mut s.velocity);
-        std::mem::swap(&mut parcels.radius, &mut s.radius);
-        std::mem::swap(&mut parcels.count, &mut s.count);
-        std::mem::swap(&mut parcels.species, &mut s.species);
+        permute(
+            &mut parcels.position,
+            &mut self.scratch_vectors,
+            &self.source,
+        );
+        permute(
+            &mut parcels.velocity,
+            &mut self.scratch_vectors,
+            &self.source,
+        );
+        permute(&mut parcels.radius, &mut self.scratch_scalars, &self.source);
+        permute(&mut parcels.count, &mut self.scratch_scalars, &self.source);
+        permute(
+            &mut parcels.species,
+            &mut self.scratch_species,
+            &self.source,
+        );
     }
 
     /// Offsets into the sorted parcels, length cells + 1: cell `c` holds

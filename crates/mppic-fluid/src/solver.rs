@@ -74,13 +74,13 @@ struct FaceSet {
     fresh_scale: Option<f64>,
     /// Diagonal coefficient a_P (kg/s).
     a_p: Vec<f64>,
-    /// Copies of the matrix structure (row pointers, and columns as u32:
-    /// the products and the deferred correction read a third less memory
-    /// per entry than with the matrix's own usize columns).
-    row_ptr: Vec<usize>,
+    /// Momentum matrix in compressed rows, structure fixed at
+    /// construction: row pointers and columns as u32 (a face set has at
+    /// most 2³² entries; u32 instead of usize reads a third less memory per
+    /// entry and holds 68 B less per face), and the values.
+    row_ptr: Vec<u32>,
     col_idx: Vec<u32>,
-    /// Momentum matrix (row-major), structure fixed at construction.
-    mat: SparseRowMat<usize, f64>,
+    values: Vec<f64>,
     /// Which neighbour each stored entry is (2·axis + upper) or `DIAG`.
     entry_dir: Vec<u8>,
     /// |ṁ| through the CV face towards each stored neighbour (kg/s), for
@@ -217,17 +217,21 @@ impl FaceSet {
             row_ptr.push(col_idx.len());
         }
         let nnz = col_idx.len();
-        let narrow: Vec<u32> = col_idx
+        let too_many = |_| FluidError::BadParameter {
+            what: "momentum matrix entries per face set",
+            requirement: "at most 2³² (u32 indices)",
+            value: nnz as f64,
+        };
+        let row_ptr: Vec<u32> = row_ptr
+            .iter()
+            .map(|&r| u32::try_from(r))
+            .collect::<Result<_, _>>()
+            .map_err(too_many)?;
+        let col_idx: Vec<u32> = col_idx
             .iter()
             .map(|&c| u32::try_from(c))
             .collect::<Result<_, _>>()
-            .map_err(|_| FluidError::BadParameter {
-                what: "momentum nodes per face set",
-                requirement: "at most 2³² (u32 column indices)",
-                value: n as f64,
-            })?;
-        let symbolic = SymbolicSparseRowMat::new_checked(n, n, row_ptr.clone(), None, col_idx);
-        let mat = SparseRowMat::new(symbolic, vec![0.0; nnz]);
+            .map_err(too_many)?;
         Ok(Self {
             axis,
             dims,
@@ -253,8 +257,8 @@ impl FaceSet {
             fresh_scale: None,
             a_p: vec![1.0; n],
             row_ptr,
-            col_idx: narrow,
-            mat,
+            col_idx,
+            values: vec![0.0; nnz],
             entry_dir,
             entry_flux: vec![0.0; nnz],
         })
@@ -670,8 +674,12 @@ impl FluidSolver {
 
     /// The assembled momentum matrix of face set `axis` (0 = x, 1 = y,
     /// 2 = z) of the last step: rows of fixed nodes are identity rows.
-    pub fn momentum_matrix(&self, axis: usize) -> faer::sparse::SparseRowMatRef<'_, usize, f64> {
-        self.sets[axis].mat.as_ref()
+    pub fn momentum_matrix(&self, axis: usize) -> SparseRowMat<u32, f64> {
+        let set = &self.sets[axis];
+        let n = set.len();
+        let symbolic =
+            SymbolicSparseRowMat::new_checked(n, n, set.row_ptr.clone(), None, set.col_idx.clone());
+        SparseRowMat::new(symbolic, set.values.clone())
     }
 
     /// Mixture volume flow out of every cell (m³/s) into `self.div`, with
@@ -902,10 +910,10 @@ impl FaceSet {
         let a = self.axis;
         let n = self.len();
         for idx in 0..n {
-            let start = self.row_ptr[idx];
-            let end = self.row_ptr[idx + 1];
+            let start = self.row_ptr[idx] as usize;
+            let end = self.row_ptr[idx + 1] as usize;
             if self.kind[idx] == NodeKind::Fixed {
-                self.mat.val_mut()[start] = 1.0;
+                self.values[start] = 1.0;
                 self.a_p[idx] = 1.0;
                 self.a_sum[idx] = 1.0;
                 self.d[idx] = 0.0;
@@ -937,7 +945,7 @@ impl FaceSet {
                 let a_nb = (-m).max(0.0);
                 a_p += a_nb;
                 a_nb_sum += a_nb;
-                self.mat.val_mut()[pos] = -a_nb;
+                self.values[pos] = -a_nb;
                 self.entry_flux[pos] = m.abs();
             }
             // Cross-axis CV faces on the domain boundary: inflow brings zero
@@ -970,7 +978,7 @@ impl FaceSet {
                     a_p += rho * th * self.area * self.open[idx] * inflow;
                 }
             }
-            self.mat.val_mut()[diag_pos] = a_p;
+            self.values[diag_pos] = a_p;
             self.a_p[idx] = a_p;
             let s = a_p - a_nb_sum;
             self.a_sum[idx] = s;
@@ -1038,7 +1046,7 @@ impl FaceSet {
                 if blend > 0.0 {
                     let mut dc = 0.0;
                     let up = u[idx];
-                    for pos in this.row_ptr[idx]..this.row_ptr[idx + 1] {
+                    for pos in this.row_ptr[idx] as usize..this.row_ptr[idx + 1] as usize {
                         if this.entry_dir[pos] != DIAG {
                             dc += this.entry_flux[pos] * (u[this.col_idx[pos] as usize] - up);
                         }
@@ -1059,13 +1067,13 @@ impl FaceSet {
     /// (the construction above); its columns are computed from the strides
     /// instead of read, in the same order, so the sum is the same bits.
     fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let vals = self.mat.val();
+        let vals = &self.values;
         let (rp, ci) = (&self.row_ptr, &self.col_idx);
         let [sx, sy, sz] = self.strides;
         for_chunks_mut(y, |off, yc| {
             for (t, yi) in yc.iter_mut().enumerate() {
                 let row = off + t;
-                let (s, e) = (rp[row], rp[row + 1]);
+                let (s, e) = (rp[row] as usize, rp[row + 1] as usize);
                 let mut v = 0.0;
                 if e - s == 7 {
                     let a = &vals[s..e];

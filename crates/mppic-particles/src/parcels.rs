@@ -218,6 +218,17 @@ impl Parcels {
         }
     }
 
+    /// Room for exactly `additional` more parcels in every array (placement
+    /// knows its count: growing by doubling would leave up to twice the
+    /// memory the parcels need).
+    pub fn reserve_exact(&mut self, additional: usize) {
+        self.position.reserve_exact(additional);
+        self.velocity.reserve_exact(additional);
+        self.radius.reserve_exact(additional);
+        self.count.reserve_exact(additional);
+        self.species.reserve_exact(additional);
+    }
+
     /// Number of parcels.
     #[inline]
     pub fn len(&self) -> usize {

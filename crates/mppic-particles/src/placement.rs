@@ -178,7 +178,7 @@ pub fn place(
         PlacementPattern::UniformRandom { seed } | PlacementPattern::StratifiedRandom { seed } => {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             realised = placement.parcel_count;
-            parcels.position.reserve(realised);
+            parcels.reserve_exact(realised);
             // Uniform random is the stratified draw with one box, the region.
             let boxes = match placement.pattern {
                 PlacementPattern::StratifiedRandom { .. } => {
@@ -227,6 +227,7 @@ pub fn place(
             let mut rng = ChaCha8Rng::seed_from_u64(0);
             let radii: Vec<f64> = (0..per_cell).map(|_| sp.radius.sample(&mut rng)).collect();
             realised = per_cell * cell_count;
+            parcels.reserve_exact(realised);
             let hh = grid.spacing();
             for k in 0..cells[2] {
                 for j in 0..cells[1] {

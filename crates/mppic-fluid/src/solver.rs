@@ -673,7 +673,9 @@ impl FluidSolver {
     }
 
     /// The assembled momentum matrix of face set `axis` (0 = x, 1 = y,
-    /// 2 = z) of the last step: rows of fixed nodes are identity rows.
+    /// 2 = z) of the last step: rows of fixed nodes are identity rows. A
+    /// copy, built as a faer matrix on each call (the solver keeps its own
+    /// compressed rows); for inspection and tests, not for a hot loop.
     pub fn momentum_matrix(&self, axis: usize) -> SparseRowMat<u32, f64> {
         let set = &self.sets[axis];
         let n = set.len();

@@ -84,7 +84,9 @@ struct FaceSet {
     /// Which neighbour each stored entry is (2·axis + upper) or `DIAG`.
     entry_dir: Vec<u8>,
     /// |ṁ| through the CV face towards each stored neighbour (kg/s), for
-    /// the deferred correction.
+    /// the deferred correction; empty (and never written) when the
+    /// settings' `convection_blend` is 0, which leaves it unused: 56 B per
+    /// face that a pure-upwind run does not pay for.
     entry_flux: Vec<f64>,
 }
 
@@ -260,7 +262,7 @@ impl FaceSet {
             col_idx,
             values: vec![0.0; nnz],
             entry_dir,
-            entry_flux: vec![0.0; nnz],
+            entry_flux: Vec::new(),
         })
     }
 
@@ -424,11 +426,16 @@ impl FluidSolver {
                 settings.outer_tolerance,
             ));
         }
-        let sets = [
+        let mut sets = [
             FaceSet::new(grid, boundary, 0)?,
             FaceSet::new(grid, boundary, 1)?,
             FaceSet::new(grid, boundary, 2)?,
         ];
+        if settings.convection_blend > 0.0 {
+            for set in &mut sets {
+                set.entry_flux = vec![0.0; set.values.len()];
+            }
+        }
         let n = grid.cell_count();
         let pressure = PressureSystem::new(grid.cells(), settings.pressure_solver)?;
         let pinned = !sets.iter().any(|s| s.kind.contains(&NodeKind::Pressure));
@@ -948,7 +955,9 @@ impl FaceSet {
                 a_p += a_nb;
                 a_nb_sum += a_nb;
                 self.values[pos] = -a_nb;
-                self.entry_flux[pos] = m.abs();
+                if let Some(flux) = self.entry_flux.get_mut(pos) {
+                    *flux = m.abs();
+                }
             }
             // Cross-axis CV faces on the domain boundary: inflow brings zero
             // tangential momentum.

@@ -26,6 +26,19 @@ enum NodeKind {
 /// Direction marker of the diagonal entry in `entry_dir`.
 const DIAG: u8 = u8::MAX;
 
+/// The column of a stored entry of row `row`: the row itself for `DIAG`,
+/// else the neighbour one stride down (`2·axis`) or up (`2·axis + 1`).
+#[inline(always)]
+fn column(strides: [usize; 3], row: usize, dir: u8) -> usize {
+    if dir == DIAG {
+        row
+    } else if dir % 2 == 1 {
+        row + strides[(dir / 2) as usize]
+    } else {
+        row - strides[(dir / 2) as usize]
+    }
+}
+
 /// One face set (the nodes of one momentum component) with its matrix and
 /// scratch.
 #[derive(Debug)]
@@ -75,11 +88,12 @@ struct FaceSet {
     /// Diagonal coefficient a_P (kg/s).
     a_p: Vec<f64>,
     /// Momentum matrix in compressed rows, structure fixed at
-    /// construction: row pointers and columns as u32 (a face set has at
-    /// most 2³² entries; u32 instead of usize reads a third less memory per
-    /// entry and holds 68 B less per face), and the values.
+    /// construction: row pointers as u32 (a face set has at most 2³²
+    /// entries) and the values; an entry's column is not stored but follows
+    /// from its `entry_dir` and the strides ([`column`]), which keeps 96 B
+    /// per face off the usize columns and row pointers of a general sparse
+    /// matrix.
     row_ptr: Vec<u32>,
-    col_idx: Vec<u32>,
     values: Vec<f64>,
     /// Which neighbour each stored entry is (2·axis + upper) or `DIAG`.
     entry_dir: Vec<u8>,
@@ -229,11 +243,14 @@ impl FaceSet {
             .map(|&r| u32::try_from(r))
             .collect::<Result<_, _>>()
             .map_err(too_many)?;
-        let col_idx: Vec<u32> = col_idx
+        debug_assert!(col_idx
             .iter()
-            .map(|&c| u32::try_from(c))
-            .collect::<Result<_, _>>()
-            .map_err(too_many)?;
+            .zip(&entry_dir)
+            .enumerate()
+            .all(|(pos, (&c, &dir))| {
+                let row = row_ptr.partition_point(|&r| r as usize <= pos) - 1;
+                c == column(strides, row, dir)
+            }));
         Ok(Self {
             axis,
             dims,
@@ -259,7 +276,6 @@ impl FaceSet {
             fresh_scale: None,
             a_p: vec![1.0; n],
             row_ptr,
-            col_idx,
             values: vec![0.0; nnz],
             entry_dir,
             entry_flux: Vec::new(),
@@ -686,8 +702,15 @@ impl FluidSolver {
     pub fn momentum_matrix(&self, axis: usize) -> SparseRowMat<u32, f64> {
         let set = &self.sets[axis];
         let n = set.len();
-        let symbolic =
-            SymbolicSparseRowMat::new_checked(n, n, set.row_ptr.clone(), None, set.col_idx.clone());
+        let columns = (0..n)
+            .flat_map(|row| {
+                let (s, e) = (set.row_ptr[row] as usize, set.row_ptr[row + 1] as usize);
+                set.entry_dir[s..e]
+                    .iter()
+                    .map(move |&dir| column(set.strides, row, dir) as u32)
+            })
+            .collect();
+        let symbolic = SymbolicSparseRowMat::new_checked(n, n, set.row_ptr.clone(), None, columns);
         SparseRowMat::new(symbolic, set.values.clone())
     }
 
@@ -1058,8 +1081,10 @@ impl FaceSet {
                     let mut dc = 0.0;
                     let up = u[idx];
                     for pos in this.row_ptr[idx] as usize..this.row_ptr[idx + 1] as usize {
-                        if this.entry_dir[pos] != DIAG {
-                            dc += this.entry_flux[pos] * (u[this.col_idx[pos] as usize] - up);
+                        let dir = this.entry_dir[pos];
+                        if dir != DIAG {
+                            let nb = column(this.strides, idx, dir);
+                            dc += this.entry_flux[pos] * (u[nb] - up);
                         }
                     }
                     r -= 0.5 * blend * dc;
@@ -1075,11 +1100,11 @@ impl FaceSet {
     ///
     /// A row with all seven entries (every node not next to the set's
     /// boundary) is stored as −z, −y, −x, diagonal, +x, +y, +z neighbours
-    /// (the construction above); its columns are computed from the strides
-    /// instead of read, in the same order, so the sum is the same bits.
+    /// (the construction above) and read in that order; shorter rows find
+    /// each entry's column from its direction ([`column`]).
     fn apply(&self, x: &[f64], y: &mut [f64]) {
         let vals = &self.values;
-        let (rp, ci) = (&self.row_ptr, &self.col_idx);
+        let (rp, dirs) = (&self.row_ptr, &self.entry_dir);
         let [sx, sy, sz] = self.strides;
         for_chunks_mut(y, |off, yc| {
             for (t, yi) in yc.iter_mut().enumerate() {
@@ -1096,8 +1121,8 @@ impl FaceSet {
                     v += a[5] * x[row + sy];
                     v += a[6] * x[row + sz];
                 } else {
-                    for (a, &c) in vals[s..e].iter().zip(&ci[s..e]) {
-                        v += a * x[c as usize];
+                    for (a, &dir) in vals[s..e].iter().zip(&dirs[s..e]) {
+                        v += a * x[column(self.strides, row, dir)];
                     }
                 }
                 *yi = v;

@@ -24,19 +24,20 @@ enum NodeKind {
 }
 
 /// Direction marker of the diagonal entry in `entry_dir`.
-const DIAG: u8 = u8::MAX;
+const DIAG: u8 = 6;
 
-/// The column of a stored entry of row `row`: the row itself for `DIAG`,
-/// else the neighbour one stride down (`2·axis`) or up (`2·axis + 1`).
+/// The column of a stored entry of row `row`: the neighbour one stride
+/// down (direction `2·axis`) or up (`2·axis + 1`), or the row itself
+/// (`DIAG`), as `row + offset[dir]` without a branch.
 #[inline(always)]
-fn column(strides: [usize; 3], row: usize, dir: u8) -> usize {
-    if dir == DIAG {
-        row
-    } else if dir % 2 == 1 {
-        row + strides[(dir / 2) as usize]
-    } else {
-        row - strides[(dir / 2) as usize]
-    }
+fn column(offsets: &[isize; 7], row: usize, dir: u8) -> usize {
+    row.wrapping_add_signed(offsets[dir as usize])
+}
+
+/// The column offsets of the seven directions of a set with `strides`.
+fn column_offsets(strides: [usize; 3]) -> [isize; 7] {
+    let s = strides.map(|v| v as isize);
+    [-s[0], s[0], -s[1], s[1], -s[2], s[2], 0]
 }
 
 /// One face set (the nodes of one momentum component) with its matrix and
@@ -95,6 +96,8 @@ struct FaceSet {
     /// matrix.
     row_ptr: Vec<u32>,
     values: Vec<f64>,
+    /// [`column_offsets`] of this set's strides.
+    column_offsets: [isize; 7],
     /// Which neighbour each stored entry is (2·axis + upper) or `DIAG`.
     entry_dir: Vec<u8>,
     /// |ṁ| through the CV face towards each stored neighbour (kg/s), for
@@ -249,7 +252,7 @@ impl FaceSet {
             .enumerate()
             .all(|(pos, (&c, &dir))| {
                 let row = row_ptr.partition_point(|&r| r as usize <= pos) - 1;
-                c == column(strides, row, dir)
+                c == column(&column_offsets(strides), row, dir)
             }));
         Ok(Self {
             axis,
@@ -277,6 +280,7 @@ impl FaceSet {
             a_p: vec![1.0; n],
             row_ptr,
             values: vec![0.0; nnz],
+            column_offsets: column_offsets(strides),
             entry_dir,
             entry_flux: Vec::new(),
         })
@@ -702,12 +706,13 @@ impl FluidSolver {
     pub fn momentum_matrix(&self, axis: usize) -> SparseRowMat<u32, f64> {
         let set = &self.sets[axis];
         let n = set.len();
+        let offsets = set.column_offsets;
         let columns = (0..n)
             .flat_map(|row| {
                 let (s, e) = (set.row_ptr[row] as usize, set.row_ptr[row + 1] as usize);
                 set.entry_dir[s..e]
                     .iter()
-                    .map(move |&dir| column(set.strides, row, dir) as u32)
+                    .map(move |&dir| column(&offsets, row, dir) as u32)
             })
             .collect();
         let symbolic = SymbolicSparseRowMat::new_checked(n, n, set.row_ptr.clone(), None, columns);
@@ -1083,7 +1088,7 @@ impl FaceSet {
                     for pos in this.row_ptr[idx] as usize..this.row_ptr[idx + 1] as usize {
                         let dir = this.entry_dir[pos];
                         if dir != DIAG {
-                            let nb = column(this.strides, idx, dir);
+                            let nb = column(&this.column_offsets, idx, dir);
                             dc += this.entry_flux[pos] * (u[nb] - up);
                         }
                     }
@@ -1104,7 +1109,7 @@ impl FaceSet {
     /// each entry's column from its direction ([`column`]).
     fn apply(&self, x: &[f64], y: &mut [f64]) {
         let vals = &self.values;
-        let (rp, dirs) = (&self.row_ptr, &self.entry_dir);
+        let (rp, dirs, offsets) = (&self.row_ptr, &self.entry_dir, &self.column_offsets);
         let [sx, sy, sz] = self.strides;
         for_chunks_mut(y, |off, yc| {
             for (t, yi) in yc.iter_mut().enumerate() {
@@ -1122,7 +1127,7 @@ impl FaceSet {
                     v += a[6] * x[row + sz];
                 } else {
                     for (a, &dir) in vals[s..e].iter().zip(&dirs[s..e]) {
-                        v += a * x[column(self.strides, row, dir)];
+                        v += a * x[column(offsets, row, dir)];
                     }
                 }
                 *yi = v;

@@ -732,3 +732,99 @@ fn pressure_inlet_speed_is_bounded_by_the_reservoir() {
         assert!((v - expected).abs() < 1e-3 * expected, "{v} vs {expected}");
     }
 }
+
+/// The momentum matrix a caller can inspect (`FluidSolver::momentum_matrix`)
+/// is the one the step solved with: after a step with flow through the box,
+/// every row's columns are its own node and face-set neighbours one stride
+/// away (the columns are derived from each entry's direction, not stored),
+/// interior rows have all seven, fixed nodes are identity rows, and the
+/// upwind rows are diagonally dominant (a_P ≥ Σ |a_nb|).
+#[test]
+fn momentum_matrix_has_the_seven_point_structure() {
+    let grid = Grid::from_extent([3, 4, 5], [0.03, 0.04, 0.05], [0.0; 3]).unwrap();
+    let boundary = BoundaryLayout::new(
+        &grid,
+        vec![opening(Side::ZMin, 5.0), opening(Side::ZMax, 0.0)],
+    )
+    .unwrap();
+    let mut fluid = FluidSolver::new(
+        &grid,
+        &boundary,
+        FluidProperties { density: 1.0 },
+        settings(PressureSolver::MultigridCg),
+    )
+    .unwrap();
+    let mut state = FluidState::at_rest(&grid);
+    let coupling = Coupling::zeros(&grid);
+    for _ in 0..3 {
+        fluid
+            .step(&mut state, &coupling, [0.0, 0.0, -G], 0.01)
+            .unwrap();
+    }
+    assert!(
+        max_abs(state.velocity.z.as_slice()) > 1e-3,
+        "no flow to assemble"
+    );
+    for axis in 0..3 {
+        let mut dims = grid.cells();
+        dims[axis] += 1;
+        let strides = [1, dims[0], dims[0] * dims[1]];
+        let matrix = fluid.momentum_matrix(axis);
+        let n = dims.iter().product::<usize>();
+        assert_eq!(matrix.nrows(), n);
+        let (row_ptr, columns, values) = (
+            matrix.symbolic().row_ptr(),
+            matrix.symbolic().col_idx(),
+            matrix.val(),
+        );
+        let mut interior_rows = 0;
+        for row in 0..n {
+            let (s, e) = (row_ptr[row] as usize, row_ptr[row + 1] as usize);
+            let ijk = [
+                row % dims[0],
+                (row / dims[0]) % dims[1],
+                row / (dims[0] * dims[1]),
+            ];
+            let mut diagonal = None;
+            let mut off_diagonal = 0.0;
+            for (&c, &v) in columns[s..e].iter().zip(&values[s..e]) {
+                let c = c as usize;
+                if c == row {
+                    diagonal = Some(v);
+                    continue;
+                }
+                let neighbour = (0..3).any(|b| {
+                    (ijk[b] > 0 && c == row - strides[b])
+                        || (ijk[b] + 1 < dims[b] && c == row + strides[b])
+                });
+                assert!(
+                    neighbour,
+                    "axis {axis}, row {row}: column {c} is not a neighbour"
+                );
+                off_diagonal += v.abs();
+            }
+            let diagonal = diagonal.expect("every row has its diagonal");
+            if e - s == 1 {
+                assert_eq!(
+                    diagonal, 1.0,
+                    "axis {axis}, row {row}: a fixed row is identity"
+                );
+            } else {
+                assert!(
+                    diagonal >= off_diagonal * (1.0 - 1e-12),
+                    "axis {axis}, row {row}"
+                );
+            }
+            let inside = (0..3).all(|b| ijk[b] > 0 && ijk[b] + 1 < dims[b]);
+            if inside {
+                assert_eq!(
+                    e - s,
+                    7,
+                    "axis {axis}, row {row}: an interior row has 7 entries"
+                );
+                interior_rows += 1;
+            }
+        }
+        assert!(interior_rows > 0);
+    }
+}

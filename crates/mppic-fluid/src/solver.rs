@@ -208,8 +208,10 @@ impl FaceSet {
         }
         // Momentum matrix structure: unknown rows have the diagonal and every
         // neighbour in the set; fixed rows only the diagonal.
+        // The entries of a row are ordered −z, −y, −x, diagonal, +x, +y, +z;
+        // each entry keeps only its direction, its column being
+        // [`column`] of it.
         let mut row_ptr = Vec::with_capacity(n + 1);
-        let mut col_idx = Vec::with_capacity(7 * n);
         let mut entry_dir = Vec::with_capacity(7 * n);
         row_ptr.push(0);
         for idx in 0..n {
@@ -217,43 +219,30 @@ impl FaceSet {
                 let ijk = node_ijk(idx, dims);
                 for b in (0..3).rev() {
                     if ijk[b] > 0 {
-                        col_idx.push(idx - strides[b]);
                         entry_dir.push(2 * b as u8);
                     }
                 }
-                col_idx.push(idx);
                 entry_dir.push(DIAG);
                 for b in 0..3 {
                     if ijk[b] + 1 < dims[b] {
-                        col_idx.push(idx + strides[b]);
                         entry_dir.push(2 * b as u8 + 1);
                     }
                 }
             } else {
-                col_idx.push(idx);
                 entry_dir.push(DIAG);
             }
-            row_ptr.push(col_idx.len());
+            row_ptr.push(entry_dir.len());
         }
-        let nnz = col_idx.len();
-        let too_many = |_| FluidError::BadParameter {
-            what: "momentum matrix entries per face set",
-            requirement: "at most 2³² (u32 indices)",
-            value: nnz as f64,
-        };
+        let nnz = entry_dir.len();
         let row_ptr: Vec<u32> = row_ptr
             .iter()
             .map(|&r| u32::try_from(r))
             .collect::<Result<_, _>>()
-            .map_err(too_many)?;
-        debug_assert!(col_idx
-            .iter()
-            .zip(&entry_dir)
-            .enumerate()
-            .all(|(pos, (&c, &dir))| {
-                let row = row_ptr.partition_point(|&r| r as usize <= pos) - 1;
-                c == column(&column_offsets(strides), row, dir)
-            }));
+            .map_err(|_| FluidError::BadParameter {
+                what: "momentum matrix entries per face set",
+                requirement: "at most 2³² (u32 indices)",
+                value: nnz as f64,
+            })?;
         Ok(Self {
             axis,
             dims,

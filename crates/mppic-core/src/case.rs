@@ -10,6 +10,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use mppic_grid::{BoundaryKind, PatchRegion, Side};
+use mppic_particles::friction::Friction;
 use mppic_particles::placement::PlacementPattern;
 use mppic_particles::update::StressLimiter;
 use mppic_particles::walls::WallReflection;
@@ -129,6 +130,11 @@ pub struct StressConfig {
     /// step it would overpack a cell rather than the step after.
     #[serde(default = "default_true")]
     pub predictor: bool,
+    /// Coulomb friction where a packed bed rests on a boundary
+    /// (`mppic_particles::friction`); needs the predictor. `None` (the
+    /// default) is the paper as written.
+    #[serde(default)]
+    pub friction: Option<Friction>,
 }
 
 fn default_true() -> bool {
@@ -335,6 +341,9 @@ pub const FIELD_PATHS: &[&str] = &[
     "stress.limiter.mean_free_path",
     "stress.limiter.reaction",
     "stress.predictor",
+    "stress.friction",
+    "stress.friction.coefficient",
+    "stress.friction.onset",
     "boundaries",
     "boundaries.name",
     "boundaries.side",

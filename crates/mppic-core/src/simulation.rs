@@ -39,6 +39,7 @@ use mppic_interp::{
     gather, gather_many, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet,
 };
 use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law, DRAG_LANES};
+use mppic_particles::friction::ContactLoad;
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, InjectorState};
 use mppic_particles::ledger::MassLedger;
 use mppic_particles::parcels::{cell_index_of, particle_volume};
@@ -276,6 +277,8 @@ struct StressState {
     drag_velocity: Vec<DVec3>,
     statistics: Option<CellStatistics>,
     mean: Option<MeanVelocityState>,
+    /// The contact pressure friction reads (with friction only).
+    contact_load: Option<ContactLoad>,
 }
 
 /// Σ S n m u and Σ S n m per face set, and their ratio Ūp.
@@ -396,6 +399,7 @@ impl Simulation {
                 stage: StressStage {
                     limiter: cfg.limiter,
                     close_pack: cfg.model.close_pack(),
+                    friction: cfg.friction,
                 },
                 predictor: cfg.predictor,
                 tau: CellField::zeros(&grid),
@@ -408,6 +412,7 @@ impl Simulation {
                 },
                 drag_velocity: Vec::new(),
                 statistics: cfg.model.needs_statistics().then(CellStatistics::new),
+                contact_load: cfg.friction.map(|_| ContactLoad::new()),
                 mean: needs_mean.then(|| MeanVelocityState {
                     momentum: FaceFields::zeros(&grid),
                     mass: FaceFields::zeros(&grid),
@@ -900,6 +905,21 @@ impl Simulation {
         )
         .map_err(|e| SimulationError::Setup(e.to_string()))?;
         stress_gradient(&self.grid, &stress.tau, &mut stress.gradient);
+        if let (Some(load), Some(f)) = (stress.contact_load.as_mut(), stress.stage.friction) {
+            // The parcels are still where the last sort put them, and the
+            // predictor has every ũp (validation requires it with friction).
+            load.measure(
+                &self.grid,
+                &self.sorter,
+                &self.parcels,
+                &self.species,
+                &stress.drag_velocity,
+                self.theta_p.as_slice(),
+                self.gravity,
+                self.dt,
+                f.onset,
+            );
+        }
         Ok(())
     }
 
@@ -981,6 +1001,9 @@ impl Simulation {
                         if let Some(mean) = &s.mean {
                             gathered.mean_velocity = gather_faces(interp, &st, &mean.velocity);
                         }
+                        if let Some(load) = &s.contact_load {
+                            gathered.contact_load = load.at(cell_index_of(grid, pos[i]));
+                        }
                         &s.stage
                     });
                     let parcel = ParcelProperties {
@@ -999,7 +1022,9 @@ impl Simulation {
                     let (x, v, outcome) = move_parcel(grid, boundary, walls, pos[i], u, dt);
                     let mass = parcel.density * count[n] * particle_volume(radius[n]);
                     impulse.fluid += mass * (split.drag_velocity - vel[i] - dt * step.gravity);
-                    impulse.stress += mass * (u - split.drag_velocity);
+                    // Friction is the push of the boundary the bed rests on.
+                    impulse.stress += mass * (u - split.drag_velocity - split.friction);
+                    impulse.walls += mass * split.friction;
                     if !matches!(outcome, MoveOutcome::Left { .. }) {
                         impulse.walls += mass * (v - u);
                     }

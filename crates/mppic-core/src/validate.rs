@@ -415,6 +415,21 @@ impl CaseFile {
                 path: vec![key("stress"), key("limiter")],
                 message: e.to_string(),
             })?;
+            if let Some(f) = stress.friction {
+                let path = vec![key("stress"), key("friction")];
+                f.validate(stress.model.close_pack()).map_err(|e| Problem {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
+                if !stress.predictor {
+                    return Err(Problem {
+                        path,
+                        message: "friction needs `predictor: true`: it reads each parcel's \
+                                  drag velocity (Eq. 38), which the predictor computes"
+                            .to_string(),
+                    });
+                }
+            }
         }
         for (i, b) in self.boundaries.iter().enumerate() {
             let p = |k| vec![key("boundaries"), Segment::Index(i), key(k)];

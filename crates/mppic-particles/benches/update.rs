@@ -54,6 +54,7 @@ fn setup() -> (Setup, Parcels) {
             stress_gradient: DVec3::new(0.0, 0.0, rng.random_range(-1e4..1e2)),
             volume_fraction: rng.random_range(0.1..0.65),
             mean_velocity: DVec3::new(0.0, 0.0, rng.random_range(-0.2..0.0)),
+            contact_load: 0.0,
         })
         .collect();
     let mut parcels = Parcels::with_capacity(N);
@@ -92,6 +93,7 @@ fn setup() -> (Setup, Parcels) {
                 reaction: Default::default(),
             },
             close_pack: 0.6,
+            friction: None,
         },
         walls: WallReflection::default(),
     };

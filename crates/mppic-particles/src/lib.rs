@@ -18,6 +18,8 @@
 //! - [`update`]: Eq. (38) (implicit drag), Eq. (39), the limiter of
 //!   Eqs. (40)–(41) with Ūp read through [`MeanVelocity`], the
 //!   mean-free-path cap of Eqs. (42)–(43); Fig. 1's particles A, B, C.
+//! - [`friction`]: optional Coulomb friction where a packed bed rests on a
+//!   boundary, with the contact pressure its columns carry (issue 9).
 //! - [`walls`]: Eq. (27) traced through the box, reflecting off walls and
 //!   leaving through openings ([`openings`]).
 //! - [`injection`]: feeding parcels through an inlet patch.
@@ -56,6 +58,7 @@
 
 pub mod drag;
 pub mod error;
+pub mod friction;
 pub mod injection;
 pub mod ledger;
 pub mod openings;

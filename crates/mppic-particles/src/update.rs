@@ -45,6 +45,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{in_range, ParticleError};
+use crate::friction::{apply_friction, friction_capacity, Friction};
 
 /// The smallest θp used in Eq. (39)'s denominator, so that a stress gradient
 /// reaching a parcel in a nearly empty cell gives a large but finite δu_τ
@@ -68,6 +69,9 @@ pub struct Gathered {
     pub volume_fraction: f64,
     /// The local mass-averaged parcel velocity, the raw Ūp (m/s).
     pub mean_velocity: DVec3,
+    /// The contact pressure σ of the parcel's cell (Pa), read only with
+    /// [`Friction`] ([`crate::friction::ContactLoad`]).
+    pub contact_load: f64,
 }
 
 /// How Eqs. (40)–(41) read the base-flow velocity Ūp.
@@ -191,14 +195,18 @@ pub struct StepConstants {
     pub gravity: DVec3,
 }
 
-/// The stress stage of the update: the limiter and the close-pack volume
-/// fraction θcp of the stress model (for the mean-free-path cap).
+/// The stress stage of the update: the limiter, the close-pack volume
+/// fraction θcp of the stress model (for the mean-free-path cap) and the
+/// optional friction of a resting bed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StressStage {
     /// Limiter settings.
     pub limiter: StressLimiter,
     /// Close pack θcp of the stress model (dimensionless).
     pub close_pack: f64,
+    /// Coulomb friction where a bed rests on a boundary, applied to ũp
+    /// before the limiter; `None` is the paper as written.
+    pub friction: Option<Friction>,
 }
 
 /// The implicit-drag weights (1/(1 + DΔt), DΔt/(1 + DΔt)), finite for any
@@ -385,6 +393,9 @@ pub struct SplitVelocity {
     /// dense side (see [`ContactReaction`]). Zero on axes where the stress
     /// acted as estimated.
     pub contact: DVec3,
+    /// The change friction made to ũp (m/s): an impulse per unit mass from
+    /// the boundary the bed rests on (zero without [`Friction`]).
+    pub friction: DVec3,
 }
 
 /// [`update_velocity`], also returning ũp, so that a caller can book the
@@ -428,7 +439,25 @@ pub fn split_from_drag_velocity(
             drag_velocity: u_tilde,
             velocity: u_tilde,
             contact: DVec3::ZERO,
+            friction: DVec3::ZERO,
         };
+    };
+    // Friction first, so that the limiter still stops what runs into a
+    // denser region.
+    let drag_only = u_tilde;
+    let u_tilde = match stage.friction {
+        Some(f) => apply_friction(
+            u_tilde,
+            friction_capacity(
+                f.coefficient,
+                gathered.contact_load,
+                parcel.density,
+                parcel.radius,
+                drag,
+                step.dt,
+            ),
+        ),
+        None => u_tilde,
     };
     let grad = gathered.stress_gradient;
     let estimate = stress_velocity_estimate(
@@ -474,9 +503,10 @@ pub fn split_from_drag_velocity(
         limited(stress_part.z, estimate.z),
     ) + (velocity - u);
     SplitVelocity {
-        drag_velocity: u_tilde,
+        drag_velocity: drag_only,
         velocity,
         contact,
+        friction: u_tilde - drag_only,
     }
 }
 
@@ -509,7 +539,62 @@ mod tests {
                 reaction: ContactReaction::Discarded,
             },
             close_pack: 0.6,
+            friction: None,
         }
+    }
+
+    #[test]
+    fn friction_holds_a_resting_parcel_that_the_limiter_lets_fall() {
+        // Fig. 1's particle C case: ∇τ_z > 0 (the stress pushes down), so the
+        // limiter lets a parcel at rest fall with gravity, ũ = gΔt/(1 + DΔt).
+        let step = StepConstants {
+            dt: 1e-3,
+            gravity: DVec3::new(0.0, 0.0, -9.81),
+        };
+        let loose = Gathered {
+            contact_load: 0.0,
+            ..bed(0.58, 1e4)
+        };
+        let mut with = stage(MeanVelocity::Zero, 0.0);
+        with.friction = Some(Friction {
+            coefficient: 0.5,
+            onset: 0.4,
+        });
+        let falls = update_velocity_split(DVec3::ZERO, SAND, 10.0, &loose, &step, Some(&with));
+        let fall = -9.81e-3 / (1.0 + 10.0 * 1e-3);
+        assert!(
+            (falls.velocity.z - fall).abs() < 1e-15,
+            "{}",
+            falls.velocity
+        );
+        assert_eq!(falls.friction, DVec3::ZERO);
+        // Resting under 10 Pa of contact pressure: (3/4) μ σ/(ρp r) = 5 m/s²
+        // is short of g: the parcel slides, slowed by 5 m/s² × Δt/(1 + DΔt).
+        let light = Gathered {
+            contact_load: 10.0,
+            ..loose
+        };
+        let slides = update_velocity_split(DVec3::ZERO, SAND, 10.0, &light, &step, Some(&with));
+        let slowed = fall + 5e-3 / (1.0 + 10.0 * 1e-3);
+        assert!(
+            (slides.velocity.z - slowed).abs() < 1e-15,
+            "{}",
+            slides.velocity
+        );
+        // Under 100 Pa (50 m/s² > g) it stays put, and the friction impulse
+        // is the whole of what gravity gave it.
+        let held = Gathered {
+            contact_load: 100.0,
+            ..loose
+        };
+        let rests = update_velocity_split(DVec3::ZERO, SAND, 10.0, &held, &step, Some(&with));
+        assert_eq!(rests.velocity, DVec3::ZERO);
+        assert!(
+            (rests.friction.z + fall).abs() < 1e-15,
+            "{}",
+            rests.friction
+        );
+        assert!((rests.drag_velocity.z - fall).abs() < 1e-15);
     }
 
     /// A packed bed below: τ falls upward, so ∇τ_z < 0 and the force is +z.

@@ -3,6 +3,7 @@
 use glam::DVec3;
 use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Patch, PatchRegion, Side};
 use mppic_particles::drag::{DragInputs, DragLaw, Snider2001Law};
+use mppic_particles::friction::Friction;
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector};
 use mppic_particles::update::{
     update_velocity, Gathered, MeanFreePath, MeanVelocity, ParcelProperties, StepConstants,
@@ -62,6 +63,7 @@ proptest! {
         theta in 0.0f64..5.0, drag in 0.0f64..1e7, dt in 1e-9f64..1.0,
         density in 1.0f64..2e4, radius in 1e-7f64..1e-2, gamma in 0.0f64..1.0,
         m in mode(), mfp in any::<bool>(), cp in 0.3f64..0.7, g in vec3(20.0),
+        friction in any::<bool>(), mu in 1e-3f64..10.0, load in -1e9f64..1e12,
     ) {
         let stage = StressStage {
             limiter: StressLimiter {
@@ -71,10 +73,11 @@ proptest! {
                 reaction: Default::default(),
             },
             close_pack: cp,
+            friction: friction.then_some(Friction { coefficient: mu, onset: 0.0 }),
         };
         let gathered = Gathered {
             fluid_velocity: uf, pressure_gradient: gp, stress_gradient: gt,
-            volume_fraction: theta, mean_velocity: mean,
+            volume_fraction: theta, mean_velocity: mean, contact_load: load,
         };
         let step = StepConstants { dt, gravity: g };
         let parcel = ParcelProperties { density, radius };

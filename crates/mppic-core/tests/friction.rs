@@ -1,0 +1,152 @@
+//! Coulomb friction in a resting bed (`stress.friction`, issue 9): a bed
+//! that rests on its floor comes to rest and hands its weight to the floor,
+//! while a bed that the gas lifts is not held.
+
+mod common;
+
+use mppic_core::{CaseFile, Simulation};
+
+const FRICTION: &str = "friction: Some(Friction(coefficient: 0.5, onset: 0.4)),";
+
+/// The stress entry of `common::stress("ForceChain")`, with `extra` added.
+fn stress(extra: &str) -> String {
+    common::stress("ForceChain").replace("predictor: true,", &format!("predictor: true,\n{extra}"))
+}
+
+/// The 4 × 4 × 20 box of `common::resting_bed` with air entering through
+/// the floor at `inlet` m/s and a 0 Pa opening at the top.
+fn gas_bed(stress: &str, inlet: f64) -> CaseFile {
+    let text = format!(
+        r#"Case(
+    name: "gas-bed",
+    description: "a packed bed with gas through its floor",
+    domain: Domain(cells: (4, 4, 20), size: (0.04, 0.04, 0.20)),
+    gravity: (0.0, 0.0, -9.81),
+    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
+    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 2.5e-4))],
+    initial: [
+        Region(species: "sand", min: (0, 0, 0), max: (0.04, 0.04, 0.10), volume_fraction: 0.58,
+               parcels: 8000, placement: UniformRandom(seed: 3)),
+    ],
+    drag: Snider2001,
+    {stress}
+    boundaries: [
+        Patch(name: "distributor", side: ZMin, kind: VelocityInlet(superficial_velocity: {inlet})),
+        Patch(name: "top", side: ZMax, kind: PressureOpening(pressure: 0.0)),
+    ],
+    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
+    time: Time(step: 0.001, end: 1.0),
+)"#
+    );
+    common::parse(&text, "gas-bed.ron")
+}
+
+/// (rms parcel speed over steps 200–300 (m/s), the walls' mean force on
+/// the parcels along z over those steps (N), the bed's weight (N)).
+fn rest(case: CaseFile) -> (f64, f64, f64) {
+    let mut sim = Simulation::new(case).expect("sets up");
+    let (mut sum_sq, mut samples, mut walls) = (0.0, 0usize, 0.0);
+    for step in 0..300 {
+        let d = sim.step().expect("steps");
+        if step >= 200 {
+            let p = sim.parcels();
+            sum_sq += p.velocity.iter().map(|u| u.length_squared()).sum::<f64>() / p.len() as f64;
+            samples += 1;
+            walls += d.particle_forces.walls.z;
+        }
+    }
+    let weight = sim.last_diagnostics().mass_inside * 9.81;
+    (
+        (sum_sq / samples as f64).sqrt(),
+        walls / samples as f64,
+        weight,
+    )
+}
+
+#[test]
+fn a_bed_below_minimum_fluidization_comes_to_rest() {
+    // Measured: rms 4.1e-3 m/s without friction (gas at 0.1 m/s), 0 with.
+    let (moving, _, _) = rest(gas_bed(&stress(""), 0.1));
+    let (resting, walls, weight) = rest(gas_bed(&stress(FRICTION), 0.1));
+    assert!(
+        moving > 1e-3,
+        "without friction the bed creeps: {moving:.2e} m/s"
+    );
+    assert!(
+        resting < 1e-4,
+        "friction holds it: {resting:.2e} m/s against {moving:.2e}"
+    );
+    // The gas carries part of the weight; the floor (through friction and
+    // the limiter's chains) the rest, and never more than all of it.
+    assert!(
+        walls > 0.1 * weight && walls < weight,
+        "{walls:.3} of {weight:.3} N"
+    );
+}
+
+#[test]
+fn a_closed_box_bed_rests_on_its_floor() {
+    let (resting, walls, weight) = rest(common::resting_bed(&stress(FRICTION)));
+    assert!(resting < 1e-4, "{resting:.2e} m/s");
+    // Less the share DΔt/(1 + DΔt) that the implicit drag of Eq. (38)
+    // books with the fluid before friction acts (measured: 2.206 of 2.276 N).
+    assert!(
+        walls > 0.95 * weight && walls < weight,
+        "the floor carries the weight: {walls:.4} of {weight:.4} N"
+    );
+}
+
+#[test]
+fn friction_does_not_hold_a_bed_the_gas_lifts() {
+    // At 0.6 m/s (about 3 U_mf) the gas lifts the bed: its mass centre
+    // rises by 0.2 s with friction as without.
+    let height = |sim: &Simulation| {
+        let p = sim.parcels();
+        p.position.iter().map(|x| x.z).sum::<f64>() / p.len() as f64
+    };
+    for extra in ["", FRICTION] {
+        let mut sim = Simulation::new(gas_bed(&stress(extra), 0.6)).expect("sets up");
+        let start = height(&sim);
+        for _ in 0..200 {
+            sim.step().expect("steps");
+        }
+        let now = height(&sim);
+        assert!(
+            now > start + 0.01,
+            "friction `{extra}`: {start:.4} → {now:.4} m"
+        );
+    }
+}
+
+#[test]
+fn friction_needs_the_predictor() {
+    let text = common::stress("ForceChain").replace(
+        "predictor: true,",
+        &format!("predictor: false,\n{FRICTION}"),
+    );
+    let case = format!(
+        r#"Case(
+    name: "no-predictor",
+    description: "friction without the predictor",
+    domain: Domain(cells: (2, 2, 2), size: (0.02, 0.02, 0.02)),
+    gravity: (0.0, 0.0, -9.81),
+    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
+    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 2.5e-4))],
+    initial: [],
+    drag: Snider2001,
+    {text}
+    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
+    time: Time(step: 0.001, end: 0.01),
+)"#
+    );
+    let path = std::path::Path::new("no-predictor.ron");
+    let parsed = CaseFile::parse(&case, path).expect("parses");
+    let err = parsed
+        .validate(&case, path)
+        .expect_err("friction without the predictor is refused");
+    let message = err.to_string();
+    assert!(
+        message.contains("friction") && message.contains("predictor"),
+        "{message}"
+    );
+}

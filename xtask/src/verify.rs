@@ -840,6 +840,8 @@ struct BedRun {
     mean_height: f64,
     /// Largest cell θp after 0.5 s.
     max_after: f64,
+    /// The averaging window, as the check labels print it ("1–3 s").
+    window: String,
     /// Buoyant weight per area at the end, m g (1 − ρf/ρp) / A (Pa).
     buoyant_weight: f64,
     outcome: Result<(), String>,
@@ -868,10 +870,15 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
             case.domain.size = [0.08, 0.08, 0.50];
             case.initial[0].max = [0.08, 0.08, 0.15];
             case.initial[0].parcels = 28_444;
+            // The still bed is steady by 0.5 s. The bubbling column slugs
+            // (Δp swings ±1000 Pa with a period of about 0.35 s), and its
+            // 1-s averages scatter by ±3 % of the weight: it keeps the full
+            // run's 3 s and 1–3 s window, so that the 5 % check measures
+            // the bed and not the window.
             if superficial_velocity < 0.175 {
                 (1.0, 0.5)
             } else {
-                (1.5, 0.5)
+                (3.0, 1.0)
             }
         }
     };
@@ -938,6 +945,7 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
         mean_rms_speed: sum_rms / s,
         mean_height: sum_height / s,
         max_after,
+        window: format!("{window_start}–{end} s"),
         buoyant_weight: sim.last_diagnostics().mass_inside * g * (1.0 - rho_f / rho_p) / area,
         outcome,
         seconds: started.elapsed().as_secs_f64(),
@@ -978,7 +986,6 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
             format!("bed {u:.2}")
         }
     };
-    let window = if quick { "0.5 s–end" } else { "1–3 s" };
     let mut rows = Vec::new();
     let still = run_bed(0.10, size);
     let bubbling = run_bed(0.60, size);
@@ -1026,7 +1033,7 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
     let reference = still.mean_drag_law_drop;
     rows.push(row(
         &l,
-        &format!("rms parcel speed, mean over {window}"),
+        &format!("rms parcel speed, mean over {}", still.window),
         format!("{:.2e} m/s", still.mean_rms_speed),
         "< 1e-3 m/s",
         still.seconds,
@@ -1043,8 +1050,9 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
         still.seconds,
         still.mean_drop < still.buoyant_weight,
     ));
-    // The packed bed settles from the seeded θp 0.58 to close pack (0.60):
-    // the drag law is held to the bed as it lies; the seeded value is shown.
+    // The drag law is held to the bed as it lies (held by friction near its
+    // seeded θp 0.58; without friction it settles toward close pack); the
+    // seeded value is shown.
     let error = (still.mean_drop - reference).abs() / reference;
     rows.push(row(
         &l,
@@ -1072,6 +1080,7 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
     finite_and_mass(&l, &still.sim, &still.outcome, still.seconds, &mut rows);
     // Three times minimum fluidization: bubbling.
     let l = label(0.60);
+    let window = &bubbling.window;
     rows.push(row(
         &l,
         &format!("rms parcel speed, mean over {window}"),

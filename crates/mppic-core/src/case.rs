@@ -344,6 +344,7 @@ pub const FIELD_PATHS: &[&str] = &[
     "stress.friction",
     "stress.friction.coefficient",
     "stress.friction.onset",
+    "stress.friction.min_load_share",
     "boundaries",
     "boundaries.name",
     "boundaries.side",

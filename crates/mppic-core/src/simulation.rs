@@ -490,6 +490,15 @@ impl Simulation {
         Ok(sim)
     }
 
+    /// The contact pressure σ per cell (Pa) that friction read this step
+    /// (`stress.friction`); `None` without friction.
+    pub fn contact_load(&self) -> Option<&[f64]> {
+        self.stress
+            .as_ref()
+            .and_then(|s| s.contact_load.as_ref())
+            .map(ContactLoad::as_slice)
+    }
+
     /// The case this simulation runs.
     pub fn case(&self) -> &CaseFile {
         &self.case
@@ -918,6 +927,7 @@ impl Simulation {
                 self.gravity,
                 self.dt,
                 f.onset,
+                f.min_load_share,
             );
         }
         Ok(())

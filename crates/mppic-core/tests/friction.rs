@@ -6,7 +6,7 @@ mod common;
 
 use mppic_core::{CaseFile, Simulation};
 
-const FRICTION: &str = "friction: Some(Friction(coefficient: 0.5, onset: 0.4)),";
+const FRICTION: &str = "friction: Some(Friction(coefficient: 0.5, onset: 0.3)),";
 
 /// The stress entry of `common::stress("ForceChain")`, with `extra` added.
 fn stress(extra: &str) -> String {
@@ -116,6 +116,34 @@ fn friction_does_not_hold_a_bed_the_gas_lifts() {
             "friction `{extra}`: {start:.4} → {now:.4} m"
         );
     }
+}
+
+#[test]
+fn friction_leaves_a_bed_just_above_minimum_fluidization_to_the_gas() {
+    // At 0.25 m/s (above U_mf = 0.226 m/s at θp 0.55) the gas carries the
+    // bed: friction must not freeze its lower half onto the distributor.
+    // Measured: rms 2.08e-2 m/s in the lower half without friction, 2.10e-2
+    // with.
+    let lower_rms = |extra: &str| {
+        let mut sim = Simulation::new(gas_bed(&stress(extra), 0.25)).expect("sets up");
+        let (mut sum_sq, mut count) = (0.0, 0usize);
+        for step in 0..300 {
+            sim.step().expect("steps");
+            if step >= 200 {
+                let p = sim.parcels();
+                for (x, u) in p.position.iter().zip(&p.velocity) {
+                    if x.z < 0.05 {
+                        sum_sq += u.length_squared();
+                        count += 1;
+                    }
+                }
+            }
+        }
+        (sum_sq / count.max(1) as f64).sqrt()
+    };
+    let (free, with) = (lower_rms(""), lower_rms(FRICTION));
+    eprintln!("U = 0.25, lower half: rms {free:.3e} without friction, {with:.3e} with");
+    assert!(with > 0.5 * free, "{with:.2e} against {free:.2e} m/s");
 }
 
 #[test]

@@ -10,23 +10,29 @@
 //! 2e−3 m/s in the still bed of issue 9, docs/verification.md). A real
 //! packed bed is held by friction at its contacts, whatever its θp profile.
 //!
-//! [`Friction`] adds that friction where the contacts carry a load, and only
-//! there, so that it cannot hold a bed that the gas lifts (MFiX's finding:
-//! a cure for overpacking that froze fluidized beds):
+//! [`Friction`] adds that friction where a bed rests on the boundary and
+//! its contacts carry a real share of its weight, and only there, so that
+//! it cannot hold a bed that the gas lifts or stirs (MFiX's finding: a cure
+//! for overpacking that froze fluidized beds). Column by column along
+//! gravity, each step:
 //!
-//! 1. **Pressed.** A cell is pressed when the non-stress forces on its
-//!    parcels (gravity, pressure gradient and drag: m (ũp − uⁿ)/Δt summed
-//!    over the cell, ũp of Eq. 38) point along gravity. Gas that carries
-//!    the bed leaves no cell pressed.
-//! 2. **Grounded.** A pressed cell is grounded when it rests on the
-//!    boundary, along gravity, through a column of pressed cells that are
-//!    all packed (θp ≥ `onset`), except that the top cell of the column may
-//!    be loose (a bed's surface layer). A packet held up by gas over a
-//!    dilute gap is not grounded, nor is anything above a fluidized cell.
-//! 3. **Load.** A grounded cell's contacts carry the pressing force of the
-//!    grounded cells above it in the column and half of its own, per unit
-//!    area: the contact pressure σ (Pa), small at the bed's surface and
-//!    rising with depth as in a column of sand.
+//! 1. **The resting network.** From the floor up, the cells that are at
+//!    rest (their parcels' mass-weighted rms speed is below one step of free
+//!    fall, |g|Δt) and packed (θp ≥ `onset`); the top cell may be loose (a
+//!    bed's surface layer). The first cell that is neither ends it: a slug
+//!    falling through a bubbling bed, or one carried on fluidized emulsion,
+//!    does not rest on the floor.
+//! 2. **The load.** A cell is pressed by the non-stress forces on its
+//!    parcels (gravity, pressure gradient and drag: Σ m (ũp − uⁿ)/Δt along
+//!    gravity, ũp of Eq. 38). The contact pressure σ (Pa) of a network cell
+//!    is the pressing force of the network cells above it and half of its
+//!    own, per unit area, never below zero: small at the surface, rising
+//!    with depth as in a column of sand. A cell lifted by the gas adds a
+//!    negative press.
+//! 3. **A real share.** Friction acts where σ is at least `min_load_share`
+//!    of the weight it stands for (the same cells' m|g| per area): a bed the
+//!    gas carries to within that share, near minimum fluidization, is left
+//!    to the gas.
 //!
 //! A particle pressed by σ on its projected area π r² can take a friction
 //! force of up to μ σ π r², so friction can change its velocity relative to
@@ -58,6 +64,17 @@ pub struct Friction {
     /// The θp from which a cell counts as packed, so that it can pass its
     /// load on down a column (dimensionless, [0, θcp)).
     pub onset: f64,
+    /// The smallest share of the weight above a cell (and half its own)
+    /// that its contacts must carry for friction to act there
+    /// (dimensionless, [0, 1); default 0.1): a bed the gas carries to
+    /// within a tenth of its weight, near minimum fluidization, is left to
+    /// the gas.
+    #[serde(default = "default_load_share")]
+    pub min_load_share: f64,
+}
+
+fn default_load_share() -> f64 {
+    0.1
 }
 
 impl Friction {
@@ -76,6 +93,13 @@ impl Friction {
             0.0,
             (close_pack - 1e-9).max(0.0),
             "0 ≤ onset < θcp",
+        )?;
+        in_range(
+            "friction.min_load_share",
+            self.min_load_share,
+            0.0,
+            1.0 - 1e-9,
+            "0 ≤ share < 1",
         )?;
         Ok(())
     }
@@ -130,6 +154,10 @@ pub struct ContactLoad {
     load: Vec<f64>,
     /// Σ m (ũp − uⁿ)·ĝ / Δt per cell (N): the pressing force.
     press: Vec<f64>,
+    /// Σ m |g| per cell (N).
+    weight: Vec<f64>,
+    /// Whether the cell's parcels are at rest.
+    resting: Vec<bool>,
 }
 
 impl ContactLoad {
@@ -166,29 +194,40 @@ impl ContactLoad {
         gravity: DVec3,
         dt: f64,
         onset: f64,
+        min_load_share: f64,
     ) {
         let cells = grid.cell_count();
         self.load.clear();
         self.load.resize(cells, 0.0);
         self.press.resize(cells, 0.0);
+        self.weight.resize(cells, 0.0);
+        self.resting.resize(cells, false);
         let g = gravity.length();
         if g.is_nan() || g <= 0.0 || dt.is_nan() || dt <= 0.0 {
             return;
         }
         let down = gravity / g;
-        // 1. The pressing force of each cell, summed in sorted order.
+        // 1. The pressing force and the weight of each cell, summed in
+        // sorted order.
         self.press
             .par_iter_mut()
+            .zip(self.weight.par_iter_mut())
+            .zip(self.resting.par_iter_mut())
             .enumerate()
-            .for_each(|(cell, press)| {
-                *press = sorter
-                    .cell_range(cell)
-                    .map(|n| {
-                        parcels.parcel_mass(n, species)
-                            * (drag_velocity[n] - parcels.velocity[n]).dot(down)
-                    })
-                    .sum::<f64>()
-                    / dt;
+            .for_each(|(cell, ((press, weight), resting))| {
+                let (mut p, mut w, mut e) = (0.0, 0.0, 0.0);
+                for n in sorter.cell_range(cell) {
+                    let m = parcels.parcel_mass(n, species);
+                    let u = parcels.velocity[n];
+                    p += m * (drag_velocity[n] - u).dot(down);
+                    w += m;
+                    e += m * u.length_squared();
+                }
+                *press = p / dt;
+                *weight = w * g;
+                // At rest: its parcels move slower (mass-weighted rms) than
+                // one step of free fall.
+                *resting = e <= w * (g * dt).powi(2);
             });
         // 2–3. Column by column along gravity.
         let axis = (0..3)
@@ -210,34 +249,34 @@ impl ContactLoad {
                     ijk[axis] = if toward_lower { s } else { column - 1 - s };
                     grid.cell_index(ijk[0], ijk[1], ijk[2])
                 };
-                // Grounded from the floor up; the first cell that is not
-                // ends the column's grounded part.
-                let mut grounded = 0;
+                // The resting contact network: cells at rest and packed
+                // from the floor up (the top one may be loose); the first
+                // that is not ends it.
+                let mut chain = 0;
                 let mut below_packed = true;
-                while grounded < column {
-                    let q = cell(grounded);
+                while chain < column {
+                    let q = cell(chain);
                     let packed = volume_fraction[q] >= onset;
                     let above_packed =
-                        grounded + 1 < column && volume_fraction[cell(grounded + 1)] >= onset;
-                    let loose_top = below_packed && !above_packed;
-                    if !(self.press[q] > 0.0 && (packed || loose_top)) {
+                        chain + 1 < column && volume_fraction[cell(chain + 1)] >= onset;
+                    if !self.resting[q] || !(packed || (below_packed && !above_packed)) {
                         break;
                     }
                     below_packed = packed;
-                    grounded += 1;
+                    chain += 1;
                 }
-                if grounded == 0 {
-                    continue;
-                }
-                // The load from the top of the grounded part down: what
-                // presses above the cell, and half of its own press. Cells
-                // above that part do not rest on it.
-                let mut above = 0.0f64;
-                for s in (0..grounded).rev() {
+                // From the top of the network down: what presses above the
+                // cell and half of its own, against the weight of the same.
+                let (mut press, mut weight) = (0.0f64, 0.0f64);
+                for s in (0..chain).rev() {
                     let q = cell(s);
-                    let own = self.press[q] / area;
-                    self.load[q] = (above + 0.5 * own).max(0.0);
-                    above = (above + own).max(0.0);
+                    let load = (press + 0.5 * self.press[q]).max(0.0) / area;
+                    let carried = (weight + 0.5 * self.weight[q]) / area;
+                    if load > 0.0 && load >= min_load_share * carried {
+                        self.load[q] = load;
+                    }
+                    press = (press + self.press[q]).max(0.0);
+                    weight += self.weight[q];
                 }
             }
         }
@@ -279,10 +318,12 @@ mod tests {
         );
     }
 
-    /// A 1 × 1 × 6 column of 1 cm cells, one parcel of mass m per listed
-    /// cell, every parcel at rest and pressed down by a (ũp = −a Δt ẑ) or
-    /// lifted (a < 0); θp per cell as given.
-    fn column(theta: [f64; 6], pressed: [f64; 6]) -> (ContactLoad, f64) {
+    /// A 1 × 1 × 6 column of 1 cm cells, one parcel of mass m per cell
+    /// with a non-zero `pressed`, moving at `speed` (m/s, down) and pressed
+    /// down by a = `pressed` (ũp − uⁿ = −a Δt ẑ; a < 0 lifts it); θp per
+    /// cell as given; `min_load_share` 0.1. Returns σ and the pressure
+    /// m|g|/A of one cell's weight.
+    fn column(theta: [f64; 6], pressed: [f64; 6], speed: [f64; 6]) -> (ContactLoad, f64) {
         let grid = Grid::from_extent([1, 1, 6], [0.01, 0.01, 0.06], [0.0; 3]).unwrap();
         let species = [Species {
             name: "sand".into(),
@@ -296,58 +337,96 @@ mod tests {
         for k in (0..6).rev() {
             if pressed[k] != 0.0 {
                 let x = DVec3::new(0.005, 0.005, 0.01 * k as f64 + 0.005);
-                parcels.push(x, DVec3::ZERO, 1e-3, count, 0);
+                parcels.push(x, DVec3::new(0.0, 0.0, -speed[k]), 1e-3, count, 0);
             }
         }
         let mut sorter = CellSort::new();
         sorter.sort(&grid, &mut parcels);
         for n in 0..parcels.len() {
             let k = (parcels.position[n].z / 0.01) as usize;
-            tilde.push(DVec3::new(0.0, 0.0, -pressed[k] * dt));
+            tilde.push(parcels.velocity[n] - DVec3::new(0.0, 0.0, pressed[k] * dt));
         }
         let mut load = ContactLoad::new();
         let gravity = DVec3::new(0.0, 0.0, -9.81);
         load.measure(
-            &grid, &sorter, &parcels, &species, &tilde, &theta, gravity, dt, 0.4,
+            &grid, &sorter, &parcels, &species, &tilde, &theta, gravity, dt, 0.4, 0.1,
         );
         let mass = parcels.parcel_mass(0, &species);
-        // The pressure of one cell's press, m a / A, for a = 1.
-        (load, mass / 1e-4)
+        (load, mass * 9.81 / 1e-4)
     }
 
     #[test]
     fn a_resting_column_carries_its_pressing_weight_down_to_the_floor() {
-        // Three packed cells and a loose surface cell, empty above.
-        let (load, p) = column(
+        // Three packed cells and a loose surface cell, empty above, each
+        // pressed by half its weight (a = g/2): σ = (k + 1/2) × W/2.
+        let half = 9.81 / 2.0;
+        let (load, w) = column(
             [0.58, 0.58, 0.58, 0.2, 0.0, 0.0],
-            [1.0, 1.0, 1.0, 1.0, 0.0, 0.0],
+            [half, half, half, half, 0.0, 0.0],
+            [0.0; 6],
         );
-        let expected = [3.5 * p, 2.5 * p, 1.5 * p, 0.5 * p, 0.0, 0.0];
+        let expected = [1.75 * w, 1.25 * w, 0.75 * w, 0.25 * w, 0.0, 0.0];
         for (k, e) in expected.iter().enumerate() {
             assert!(
-                (load.at(k) - e).abs() <= 1e-12 * p,
+                (load.at(k) - e).abs() <= 1e-12 * w,
                 "cell {k}: {} vs {e}",
                 load.at(k)
             );
         }
+        // A cell the gas lifts by a quarter of its weight takes that off
+        // the load below it; the network it sits in still rests.
+        let (load, w) = column(
+            [0.58, 0.58, 0.58, 0.58, 0.0, 0.0],
+            [half, -9.81 / 4.0, half, half, 0.0, 0.0],
+            [0.0; 6],
+        );
+        assert!(
+            (load.at(1) - 0.875 * w).abs() <= 1e-12 * w,
+            "{}",
+            load.at(1)
+        );
+        assert!((load.at(0) - 1.0 * w).abs() <= 1e-12 * w, "{}", load.at(0));
     }
 
     #[test]
-    fn a_loose_gap_or_a_lifted_cell_ends_the_grounded_column() {
+    fn a_gap_a_moving_cell_or_a_carried_bed_holds_nothing_above_it() {
+        let half = 9.81 / 2.0;
         // A loose cell with a packed one above is a gap, not a surface: only
-        // the floor cell is grounded, and it carries only its own press.
-        let (load, p) = column(
+        // the floor cell rests on the floor, with only its own press.
+        let (load, w) = column(
             [0.58, 0.2, 0.58, 0.58, 0.0, 0.0],
-            [1.0, 1.0, 1.0, 1.0, 0.0, 0.0],
+            [half, half, half, half, 0.0, 0.0],
+            [0.0; 6],
         );
-        assert!((load.at(0) - 0.5 * p).abs() <= 1e-12 * p, "{}", load.at(0));
+        assert!((load.at(0) - 0.25 * w).abs() <= 1e-12 * w, "{}", load.at(0));
         assert!(
             load.as_slice()[1..].iter().all(|&s| s == 0.0),
             "{:?}",
             load.as_slice()
         );
-        // Gas lifting the floor cell: nothing rests on the floor.
-        let (load, _) = column([0.58; 6], [-1.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
+        // A cell moving faster than one step of free fall (9.81e-3 m/s) is
+        // not at rest: the network ends below it.
+        let (load, _) = column([0.58; 6], [half; 6], [0.0, 0.0, 0.02, 0.0, 0.0, 0.0]);
+        assert!(
+            load.at(0) > 0.0 && load.at(1) > 0.0,
+            "{:?}",
+            load.as_slice()
+        );
+        assert!(
+            load.as_slice()[2..].iter().all(|&s| s == 0.0),
+            "{:?}",
+            load.as_slice()
+        );
+        // ... but one slower than that is.
+        let (load, _) = column([0.58; 6], [half; 6], [0.0, 0.0, 0.009, 0.0, 0.0, 0.0]);
+        assert!(
+            load.as_slice().iter().all(|&s| s > 0.0),
+            "{:?}",
+            load.as_slice()
+        );
+        // Gas carrying 95 % of the weight: σ is 5 % of it, under the 10 %
+        // share, and friction is left out.
+        let (load, _) = column([0.58; 6], [0.05 * 9.81; 6], [0.0; 6]);
         assert!(
             load.as_slice().iter().all(|&s| s == 0.0),
             "{:?}",
@@ -370,6 +449,7 @@ mod tests {
             DVec3::ZERO,
             1e-3,
             0.4,
+            0.1,
         );
         assert_eq!(load.as_slice(), &[0.0, 0.0]);
     }
@@ -379,16 +459,29 @@ mod tests {
         let ok = Friction {
             coefficient: 0.5,
             onset: 0.4,
+            min_load_share: 0.1,
         };
         assert!(ok.validate(0.6).is_ok());
-        let e = Friction { onset: 0.6, ..ok }.validate(0.6).unwrap_err();
-        assert!(e.to_string().contains("friction.onset"), "{e}");
-        let e = Friction {
-            coefficient: 0.0,
-            ..ok
+        let bad = [
+            (Friction { onset: 0.6, ..ok }, "friction.onset"),
+            (
+                Friction {
+                    coefficient: 0.0,
+                    ..ok
+                },
+                "friction.coefficient",
+            ),
+            (
+                Friction {
+                    min_load_share: 1.0,
+                    ..ok
+                },
+                "friction.min_load_share",
+            ),
+        ];
+        for (friction, field) in bad {
+            let e = friction.validate(0.6).unwrap_err();
+            assert!(e.to_string().contains(field), "{e}");
         }
-        .validate(0.6)
-        .unwrap_err();
-        assert!(e.to_string().contains("friction.coefficient"), "{e}");
     }
 }

@@ -559,6 +559,7 @@ mod tests {
         with.friction = Some(Friction {
             coefficient: 0.5,
             onset: 0.4,
+            min_load_share: 0.1,
         });
         let falls = update_velocity_split(DVec3::ZERO, SAND, 10.0, &loose, &step, Some(&with));
         let fall = -9.81e-3 / (1.0 + 10.0 * 1e-3);

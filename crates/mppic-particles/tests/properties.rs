@@ -73,7 +73,7 @@ proptest! {
                 reaction: Default::default(),
             },
             close_pack: cp,
-            friction: friction.then_some(Friction { coefficient: mu, onset: 0.0 }),
+            friction: friction.then_some(Friction { coefficient: mu, onset: 0.0, min_load_share: 0.0 }),
         };
         let gathered = Gathered {
             fluid_velocity: uf, pressure_gradient: gp, stress_gradient: gt,

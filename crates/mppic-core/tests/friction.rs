@@ -16,29 +16,13 @@ fn stress(extra: &str) -> String {
 /// The 4 × 4 × 20 box of `common::resting_bed` with air entering through
 /// the floor at `inlet` m/s and a 0 Pa opening at the top.
 fn gas_bed(stress: &str, inlet: f64) -> CaseFile {
-    let text = format!(
-        r#"Case(
-    name: "gas-bed",
-    description: "a packed bed with gas through its floor",
-    domain: Domain(cells: (4, 4, 20), size: (0.04, 0.04, 0.20)),
-    gravity: (0.0, 0.0, -9.81),
-    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
-    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 2.5e-4))],
-    initial: [
-        Region(species: "sand", min: (0, 0, 0), max: (0.04, 0.04, 0.10), volume_fraction: 0.58,
-               parcels: 8000, placement: UniformRandom(seed: 3)),
-    ],
-    drag: Snider2001,
-    {stress}
-    boundaries: [
+    let boundaries = format!(
+        r#"boundaries: [
         Patch(name: "distributor", side: ZMin, kind: VelocityInlet(superficial_velocity: {inlet})),
         Patch(name: "top", side: ZMax, kind: PressureOpening(pressure: 0.0)),
-    ],
-    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
-    time: Time(step: 0.001, end: 1.0),
-)"#
+    ],"#
     );
-    common::parse(&text, "gas-bed.ron")
+    common::parse(&common::bed_text(stress, &boundaries), "gas-bed.ron")
 }
 
 /// (rms parcel speed over steps 200–300 (m/s), the walls' mean force on
@@ -148,29 +132,15 @@ fn friction_leaves_a_bed_just_above_minimum_fluidization_to_the_gas() {
 
 #[test]
 fn friction_needs_the_predictor() {
-    let text = common::stress("ForceChain").replace(
+    let stress = common::stress("ForceChain").replace(
         "predictor: true,",
         &format!("predictor: false,\n{FRICTION}"),
     );
-    let case = format!(
-        r#"Case(
-    name: "no-predictor",
-    description: "friction without the predictor",
-    domain: Domain(cells: (2, 2, 2), size: (0.02, 0.02, 0.02)),
-    gravity: (0.0, 0.0, -9.81),
-    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
-    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 2.5e-4))],
-    initial: [],
-    drag: Snider2001,
-    {text}
-    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
-    time: Time(step: 0.001, end: 0.01),
-)"#
-    );
+    let text = common::bed_text(&stress, "");
     let path = std::path::Path::new("no-predictor.ron");
-    let parsed = CaseFile::parse(&case, path).expect("parses");
+    let parsed = CaseFile::parse(&text, path).expect("parses");
     let err = parsed
-        .validate(&case, path)
+        .validate(&text, path)
         .expect_err("friction without the predictor is refused");
     let message = err.to_string();
     assert!(

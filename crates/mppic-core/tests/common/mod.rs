@@ -30,10 +30,16 @@ pub fn stress(reaction: &str) -> String {
 /// 4 × 4 × 20 box (1 cm cells) under gravity, paper drag, 8000 parcels;
 /// `stress` is the case's `stress:` entry ([`stress`]) or "" for none.
 pub fn resting_bed(stress: &str) -> CaseFile {
-    let text = format!(
+    parse(&bed_text(stress, ""), "resting-bed.ron")
+}
+
+/// The text of [`resting_bed`]'s case, with `boundaries` (a case file's
+/// `boundaries: [...],` entry, or "" for a closed box) added.
+pub fn bed_text(stress: &str, boundaries: &str) -> String {
+    format!(
         r#"Case(
     name: "resting-bed",
-    description: "a packed bed on the floor of a closed box",
+    description: "a packed bed on the floor of a box",
     domain: Domain(cells: (4, 4, 20), size: (0.04, 0.04, 0.20)),
     gravity: (0.0, 0.0, -9.81),
     fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
@@ -44,9 +50,9 @@ pub fn resting_bed(stress: &str) -> CaseFile {
     ],
     drag: Snider2001,
     {stress}
+    {boundaries}
     walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
     time: Time(step: 0.001, end: 1.0),
 )"#
-    );
-    parse(&text, "resting-bed.ron")
+    )
 }

@@ -21,6 +21,10 @@
 //! 4. The mean-free-path cap, Eqs. (42)–(43) ([`cap_mean_free_path`]),
 //!    for parcels in a packed region.
 //!
+//! With [`Friction`] (not in the paper), ũ is first reduced by Coulomb
+//! friction where the bed rests on a boundary ([`crate::friction`]), and
+//! steps 2–4 work on the result.
+//!
 //! ## Fig. 1's three particles (stress force −∇τ pointing up out of a bed)
 //!
 //! - **A**, at the bottom of a bed at rest (Ū = 0): gravity gives ũ < 0,

@@ -49,9 +49,10 @@ fn rest(case: CaseFile) -> (f64, f64, f64) {
 
 #[test]
 fn a_bed_below_minimum_fluidization_comes_to_rest() {
-    // Measured: rms 4.1e-3 m/s without friction (gas at 0.1 m/s), 0 with.
+    // Measured: rms 2.7e-3 m/s without friction (gas at 0.1 m/s), 0 with.
     let (moving, _, _) = rest(gas_bed(&stress(""), 0.1));
     let (resting, walls, weight) = rest(gas_bed(&stress(FRICTION), 0.1));
+    eprintln!("U = 0.1: rms {moving:.3e} m/s without friction, {resting:.3e} with");
     assert!(
         moving > 1e-3,
         "without friction the bed creeps: {moving:.2e} m/s"

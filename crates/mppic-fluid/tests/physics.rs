@@ -8,6 +8,19 @@ use mppic_grid::{
 
 const G: f64 = 9.8;
 
+/// The solver (multigrid pressure, [`settings`]) for `grid` and `boundary`
+/// with fluid density `density` (kg/m³), and the fluid at rest.
+fn at_rest(grid: &Grid, boundary: &BoundaryLayout, density: f64) -> (FluidSolver, FluidState) {
+    let fluid = FluidSolver::new(
+        grid,
+        boundary,
+        FluidProperties { density },
+        settings(PressureSolver::MultigridCg),
+    )
+    .unwrap();
+    (fluid, FluidState::at_rest(grid))
+}
+
 fn settings(solver: PressureSolver) -> FluidSettings {
     FluidSettings {
         pressure: SolverControl {
@@ -176,14 +189,7 @@ fn fluidised_suspension_carries_the_mixture_weight() {
             }),
             z: uniform_sums::<ZFace>(&grid, theta_p, rho_p, drag, 0.0, -G, dt, |_| false),
         };
-        let mut fluid = FluidSolver::new(
-            &grid,
-            &boundary,
-            FluidProperties { density: rho_f },
-            settings(PressureSolver::MultigridCg),
-        )
-        .unwrap();
-        let mut state = FluidState::at_rest(&grid);
+        let (mut fluid, mut state) = at_rest(&grid, &boundary, rho_f);
         state.velocity.z.fill(slip);
         let report = fluid
             .step(&mut state, &coupling, [0.0, 0.0, -G], dt)
@@ -218,14 +224,7 @@ fn locked_limit_moves_as_a_mixture() {
         y: uniform_sums::<YFace>(&grid, theta_p, rho_p, drag, 0.0, 0.0, dt, wall_y),
         z: uniform_sums::<ZFace>(&grid, theta_p, rho_p, drag, 0.0, -G, dt, wall_z),
     };
-    let mut fluid = FluidSolver::new(
-        &grid,
-        &boundary,
-        FluidProperties { density: rho_f },
-        settings(PressureSolver::MultigridCg),
-    )
-    .unwrap();
-    let mut state = FluidState::at_rest(&grid);
+    let (mut fluid, mut state) = at_rest(&grid, &boundary, rho_f);
     let report = fluid
         .step(&mut state, &coupling, [0.0, 0.0, -G], dt)
         .unwrap();
@@ -260,14 +259,7 @@ fn drag_free_limit_fluid_feels_theta_f_grad_p() {
         }),
         z: uniform_sums::<ZFace>(&grid, theta_p, rho_p, 0.0, 0.0, -G, dt, |_| false),
     };
-    let mut fluid = FluidSolver::new(
-        &grid,
-        &boundary,
-        FluidProperties { density: rho_f },
-        settings(PressureSolver::MultigridCg),
-    )
-    .unwrap();
-    let mut state = FluidState::at_rest(&grid);
+    let (mut fluid, mut state) = at_rest(&grid, &boundary, rho_f);
     let report = fluid
         .step(&mut state, &coupling, [0.0, 0.0, -G], dt)
         .unwrap();
@@ -302,14 +294,7 @@ fn fixed_bed_pressure_drop_equals_drag() {
         Field::from_fn(&grid, |i, j, k| theta_p * omega::<XFace>(&grid, [i, j, k]));
     coupling.y.particle_volume =
         Field::from_fn(&grid, |i, j, k| theta_p * omega::<YFace>(&grid, [i, j, k]));
-    let mut fluid = FluidSolver::new(
-        &grid,
-        &boundary,
-        FluidProperties { density: 1.0 },
-        settings(PressureSolver::MultigridCg),
-    )
-    .unwrap();
-    let mut state = FluidState::at_rest(&grid);
+    let (mut fluid, mut state) = at_rest(&grid, &boundary, 1.0);
     for _ in 0..100 {
         let report = fluid.step(&mut state, &coupling, [0.0; 3], 0.05).unwrap();
         assert!(report.converged, "{report:?}");
@@ -386,14 +371,7 @@ fn velocity_inlet_outflow_equals_inflow() {
         ],
     )
     .unwrap();
-    let mut fluid = FluidSolver::new(
-        &grid,
-        &boundary,
-        FluidProperties { density: 1.2 },
-        settings(PressureSolver::MultigridCg),
-    )
-    .unwrap();
-    let mut state = FluidState::at_rest(&grid);
+    let (mut fluid, mut state) = at_rest(&grid, &boundary, 1.2);
     let coupling = Coupling::zeros(&grid);
     for _ in 0..5 {
         let report = fluid
@@ -715,14 +693,7 @@ fn pressure_inlet_speed_is_bounded_by_the_reservoir() {
     };
     let boundary = BoundaryLayout::new(&grid, vec![inlet, opening(Side::XMax, 0.0)]).unwrap();
     let rho = 1.0;
-    let mut fluid = FluidSolver::new(
-        &grid,
-        &boundary,
-        FluidProperties { density: rho },
-        settings(PressureSolver::MultigridCg),
-    )
-    .unwrap();
-    let mut state = FluidState::at_rest(&grid);
+    let (mut fluid, mut state) = at_rest(&grid, &boundary, rho);
     let coupling = Coupling::zeros(&grid);
     for _ in 0..4000 {
         fluid.step(&mut state, &coupling, [0.0; 3], 1e-3).unwrap();
@@ -747,14 +718,7 @@ fn momentum_matrix_has_the_seven_point_structure() {
         vec![opening(Side::ZMin, 5.0), opening(Side::ZMax, 0.0)],
     )
     .unwrap();
-    let mut fluid = FluidSolver::new(
-        &grid,
-        &boundary,
-        FluidProperties { density: 1.0 },
-        settings(PressureSolver::MultigridCg),
-    )
-    .unwrap();
-    let mut state = FluidState::at_rest(&grid);
+    let (mut fluid, mut state) = at_rest(&grid, &boundary, 1.0);
     let coupling = Coupling::zeros(&grid);
     for _ in 0..3 {
         fluid

@@ -9,30 +9,17 @@
 
 mod common;
 
-use mppic_core::Simulation;
-
 // Measured: rms 3.1e-2 m/s handed one cell on, 1.7e-3 chained; the floor
 // carries 2.16 of the bed's 2.28 N.
 
 /// (rms vertical parcel velocity over steps 300–400 (m/s), the floor's
 /// mean force on the parcels over those steps (N), the bed's weight (N)).
 fn run(reaction: &str) -> (f64, f64, f64) {
-    let mut sim = Simulation::new(common::resting_bed(&common::stress(reaction))).expect("sets up");
-    let (mut sum_sq, mut samples, mut floor) = (0.0, 0usize, 0.0);
-    for step in 0..400 {
-        let d = sim.step().expect("steps");
-        if step >= 300 {
-            let p = sim.parcels();
-            sum_sq += p.velocity.iter().map(|u| u.z * u.z).sum::<f64>() / p.len() as f64;
-            samples += 1;
-            floor += d.particle_forces.walls.z;
-        }
-    }
-    let weight = sim.last_diagnostics().mass_inside * 9.81;
-    (
-        (sum_sq / samples as f64).sqrt(),
-        floor / samples as f64,
-        weight,
+    common::settle(
+        common::resting_bed(&common::stress(reaction)),
+        400,
+        300,
+        |u| u.z,
     )
 }
 

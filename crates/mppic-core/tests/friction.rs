@@ -4,6 +4,7 @@
 
 mod common;
 
+use glam::DVec3;
 use mppic_core::{CaseFile, Simulation};
 
 const FRICTION: &str = "friction: Some(Friction(coefficient: 0.5, onset: 0.3)),";
@@ -28,23 +29,7 @@ fn gas_bed(stress: &str, inlet: f64) -> CaseFile {
 /// (rms parcel speed over steps 200–300 (m/s), the walls' mean force on
 /// the parcels along z over those steps (N), the bed's weight (N)).
 fn rest(case: CaseFile) -> (f64, f64, f64) {
-    let mut sim = Simulation::new(case).expect("sets up");
-    let (mut sum_sq, mut samples, mut walls) = (0.0, 0usize, 0.0);
-    for step in 0..300 {
-        let d = sim.step().expect("steps");
-        if step >= 200 {
-            let p = sim.parcels();
-            sum_sq += p.velocity.iter().map(|u| u.length_squared()).sum::<f64>() / p.len() as f64;
-            samples += 1;
-            walls += d.particle_forces.walls.z;
-        }
-    }
-    let weight = sim.last_diagnostics().mass_inside * 9.81;
-    (
-        (sum_sq / samples as f64).sqrt(),
-        walls / samples as f64,
-        weight,
-    )
+    common::settle(case, 300, 200, DVec3::length)
 }
 
 #[test]

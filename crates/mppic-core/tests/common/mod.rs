@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use mppic_core::CaseFile;
+use glam::DVec3;
+use mppic_core::{CaseFile, Simulation};
 
 /// Parse and validate a case written in a test.
 pub fn parse(text: &str, name: &str) -> CaseFile {
@@ -54,5 +55,34 @@ pub fn bed_text(stress: &str, boundaries: &str) -> String {
     walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
     time: Time(step: 0.001, end: 1.0),
 )"#
+    )
+}
+
+/// Run `case` for `steps` steps and measure over the steps from `from` on:
+/// (rms over parcels and steps of `speed` of each parcel velocity (m/s), the
+/// walls' mean force on the parcels along z (N), the weight at the end (N),
+/// for g = 9.81 m/s²).
+pub fn settle(
+    case: CaseFile,
+    steps: usize,
+    from: usize,
+    speed: fn(DVec3) -> f64,
+) -> (f64, f64, f64) {
+    let mut sim = Simulation::new(case).expect("sets up");
+    let (mut sum_sq, mut samples, mut walls) = (0.0, 0usize, 0.0);
+    for step in 0..steps {
+        let d = sim.step().expect("steps");
+        if step >= from {
+            let p = sim.parcels();
+            sum_sq += p.velocity.iter().map(|&u| speed(u).powi(2)).sum::<f64>() / p.len() as f64;
+            samples += 1;
+            walls += d.particle_forces.walls.z;
+        }
+    }
+    let weight = sim.last_diagnostics().mass_inside * 9.81;
+    (
+        (sum_sq / samples as f64).sqrt(),
+        walls / samples as f64,
+        weight,
     )
 }

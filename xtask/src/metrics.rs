@@ -1,6 +1,15 @@
 //! The metrics of BENCHMARKS.md, computed exactly as it defines them, on
 //! plain profiles so they can be tested on synthetic data.
 
+/// The index and value of the largest entry of a cell field (the first of
+/// equal ones; (0, 0.0) for an empty or all-zero field).
+pub fn largest_cell(values: &[f64]) -> (usize, f64) {
+    values.iter().enumerate().fold(
+        (0, 0.0),
+        |best, (c, &v)| if v > best.1 { (c, v) } else { best },
+    )
+}
+
 /// Plane average of a cell field over the two axes other than `axis`
 /// (x fastest storage, dims `[nx, ny, nz]`): one value per layer along `axis`.
 pub fn plane_average(values: &[f64], dims: [usize; 3], axis: usize) -> Vec<f64> {
@@ -48,6 +57,13 @@ pub fn centres(n: usize, h: f64, origin: f64) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn largest_cell_finds_the_first_maximum() {
+        assert_eq!(largest_cell(&[0.1, 0.7, 0.7, 0.2]), (1, 0.7));
+        assert_eq!(largest_cell(&[0.3]), (0, 0.3));
+        assert_eq!(largest_cell(&[]), (0, 0.0));
+    }
 
     #[test]
     fn a_step_profile_returns_its_interface_height() {

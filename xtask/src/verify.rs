@@ -790,7 +790,19 @@ pub fn report(rows: &[Row], size: Size) -> bool {
     if size == Size::Quick {
         println!("Quick set: reduced parcels/grids/times (see each label); every check is held to the full-size tolerance of BENCHMARKS.md.");
     }
-    let w = [14, 52, 36, 40, 9];
+    // Columns at least as wide as their longest entry, so no row runs over.
+    let widest = |min: usize, f: fn(&Row) -> &str| {
+        rows.iter()
+            .map(|r| f(r).chars().count())
+            .fold(min, usize::max)
+    };
+    let w = [
+        widest(14, |r| &r.problem),
+        widest(52, |r| &r.check),
+        widest(36, |r| &r.measured),
+        widest(40, |r| &r.tolerance),
+        9,
+    ];
     println!(
         "{:<w0$} {:<w1$} {:<w2$} {:<w3$} {:>w4$}  result",
         "problem",
@@ -840,6 +852,8 @@ struct BedRun {
     mean_height: f64,
     /// Largest cell θp after 0.5 s.
     max_after: f64,
+    /// Where and when it was: the cell (i, j, k) and the time (s).
+    max_at: ([usize; 3], f64),
     /// The averaging window, as the check labels print it ("1–3 s").
     window: String,
     /// Buoyant weight per area at the end, m g (1 − ρf/ρp) / A (Pa).
@@ -897,6 +911,7 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
     let mut series = Vec::new();
     let (mut sum_drop, mut sum_rms, mut sum_height, mut max_after) = (0.0, 0.0, 0.0, 0.0f64);
     let mut sum_law = 0.0;
+    let mut max_at = ([0; 3], 0.0);
     let mut samples = 0usize;
     let outcome = run_to(&mut sim, end, |sim| {
         let t = sim.time();
@@ -906,7 +921,11 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
         let drop = inlet - p[plane] - rho_f * g * z_plane;
         series.push((t, drop));
         if t > 0.5 {
-            max_after = max_after.max(sim.volume_fraction().max());
+            let (cell, value) = metrics::largest_cell(sim.volume_fraction().as_slice());
+            if value > max_after {
+                max_after = value;
+                max_at = (grid.cell_ijk(cell), t);
+            }
         }
         if t >= window_start - 0.5 * sim.dt() {
             let parcels = sim.parcels();
@@ -945,6 +964,7 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
         mean_rms_speed: sum_rms / s,
         mean_height: sum_height / s,
         max_after,
+        max_at,
         window: format!("{window_start}–{end} s"),
         buoyant_weight: sim.last_diagnostics().mass_inside * g * (1.0 - rho_f / rho_p) / area,
         outcome,
@@ -1114,7 +1134,10 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
     rows.push(row(
         &l,
         "largest cell θp after 0.5 s",
-        format!("{:.4}", bubbling.max_after),
+        format!(
+            "{:.4} (cell {:?}, t = {:.3} s)",
+            bubbling.max_after, bubbling.max_at.0, bubbling.max_at.1
+        ),
         "≤ 0.66 (1.10 θcp)",
         bubbling.seconds,
         bubbling.max_after <= 0.66,

@@ -68,6 +68,25 @@ pub enum PressureSolver {
     SparseCholesky,
 }
 
+/// How an outer iteration corrects the velocity after its momentum solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum VelocityCorrection {
+    /// One pressure correction per outer iteration, SIMPLEC's
+    /// u' = −d ∇p' with d = c/(a_P − Σ a_nb) (`docs/pressure-equation.md`).
+    /// The default, and the only correction before 2026-12.
+    #[default]
+    Simplec,
+    /// SIMPLEC's correction, then PISO's second corrector (Issa 1986): the
+    /// velocity takes the neighbour part SIMPLEC leaves out,
+    /// u'' = Σ a_nb (u'_nb − u'_P)/(a_P − Σ a_nb), and a second pressure
+    /// correction restores continuity. The solution an outer loop converges
+    /// to is the same; where convection couples neighbours strongly (a
+    /// bubbling bed: SIMPLEC's outer residual falls only by 0.63 per
+    /// iteration) it gets there in far fewer outer iterations, at the price
+    /// of a second pressure solve in each.
+    NeighbourCorrector,
+}
+
 /// Discretisation and solver settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FluidSettings {
@@ -90,6 +109,8 @@ pub struct FluidSettings {
     /// Smallest fluid volume fraction used by the fluid (θf is clamped up to
     /// it where the particle volume over-fills a control volume).
     pub min_fluid_fraction: f64,
+    /// How each outer iteration corrects the velocity.
+    pub velocity_correction: VelocityCorrection,
 }
 
 impl Default for FluidSettings {
@@ -110,6 +131,7 @@ impl Default for FluidSettings {
             outer_tolerance: 1e-8,
             pressure_solver: PressureSolver::MultigridCg,
             min_fluid_fraction: 1e-3,
+            velocity_correction: VelocityCorrection::Simplec,
         }
     }
 }

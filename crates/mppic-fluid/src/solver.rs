@@ -9,6 +9,7 @@ use crate::pressure::{
 };
 use crate::{
     Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, StepReport,
+    VelocityCorrection,
 };
 
 /// What a face node is.
@@ -574,32 +575,30 @@ impl FluidSolver {
                 all_solves_ok &= ok;
             }
             // Continuity of the mixture volume → pressure correction.
-            self.divergence(&views, state);
-            for (r, d) in self.rhs_p.iter_mut().zip(&self.div) {
-                *r = -d;
-            }
-            self.p_corr.fill(0.0);
-            let control =
-                correction_control(&self.settings.pressure, &self.rhs_p, &mut first_rhs_norm);
-            let outcome: SolveOutcome =
-                self.pressure.solve(&self.rhs_p, &mut self.p_corr, &control);
+            let mut outcome = self.correct_pressure(&views, state, &mut first_rhs_norm);
             report.pressure_iterations += outcome.iterations;
+            let mut corrections_converged = outcome.converged;
+            if outcome.residual.is_finite()
+                && self.settings.velocity_correction == VelocityCorrection::NeighbourCorrector
+            {
+                // PISO's second corrector: the neighbour part of the
+                // velocity correction, then continuity again.
+                let p_corr = &self.p_corr;
+                each_component(&mut self.sets, &mut state.velocity, |set, u| {
+                    set.add_neighbour_correction(u, p_corr)
+                });
+                outcome = self.correct_pressure(&views, state, &mut first_rhs_norm);
+                report.pressure_iterations += outcome.iterations;
+                corrections_converged &= outcome.converged;
+            }
             report.pressure_residual = if first_rhs_norm > 0.0 {
                 outcome.residual / first_rhs_norm
             } else {
                 0.0
             };
-            let pressure_converged = outcome.converged && pressure_ok;
+            let pressure_converged = corrections_converged && pressure_ok;
             if !outcome.residual.is_finite() {
                 return Err(FluidError::Diverged { outer });
-            }
-            // Correct u and p.
-            for a in 0..3 {
-                let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
-                self.sets[a].correct(u, &self.p_corr);
-            }
-            for (p, dp) in state.pressure.as_mut_slice().iter_mut().zip(&self.p_corr) {
-                *p += dp;
             }
             // Outer residual with the corrected fields.
             let mut num = 0.0f64;
@@ -641,6 +640,35 @@ impl FluidSolver {
             g.copy_from_slice(&set.grad);
         }
         Ok(report)
+    }
+
+    /// One pressure correction: p' from the continuity of the mixture
+    /// volume at the current velocities (the 7-point operator of
+    /// `docs/pressure-equation.md`), then u −= d ∇p' on every face set and
+    /// p += p'. Leaves p' in `p_corr`.
+    fn correct_pressure(
+        &mut self,
+        views: &[CouplingView<'_>; 3],
+        state: &mut FluidState,
+        first_rhs_norm: &mut f64,
+    ) -> SolveOutcome {
+        self.divergence(views, state);
+        for (r, d) in self.rhs_p.iter_mut().zip(&self.div) {
+            *r = -d;
+        }
+        self.p_corr.fill(0.0);
+        let control = correction_control(&self.settings.pressure, &self.rhs_p, first_rhs_norm);
+        let outcome = self.pressure.solve(&self.rhs_p, &mut self.p_corr, &control);
+        if outcome.residual.is_finite() {
+            for a in 0..3 {
+                let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
+                self.sets[a].correct(u, &self.p_corr);
+            }
+            for (p, dp) in state.pressure.as_mut_slice().iter_mut().zip(&self.p_corr) {
+                *p += dp;
+            }
+        }
+        outcome
     }
 
     fn check_state(&self, state: &FluidState) -> Result<(), FluidError> {
@@ -1253,6 +1281,39 @@ impl FaceSet {
                 *ui -= self.d[idx] * g;
             }
         });
+    }
+
+    /// PISO's second velocity corrector (Issa 1986) on this face set.
+    ///
+    /// The node equation of a correction is a_P u'_P = Σ a_nb u'_nb − c ∇p';
+    /// SIMPLEC ([`FaceSet::correct`]) takes u'_nb = u'_P, giving
+    /// u' = −d ∇p' with d = c/(a_P − Σ a_nb). This adds the part it left
+    /// out, evaluated with that u':
+    ///
+    /// u'' = Σ a_nb (u'_nb − u'_P)/(a_P − Σ a_nb) = u' − (A u')/(a_P − Σ a_nb),
+    ///
+    /// (A the momentum matrix, whose off-diagonal entries are −a_nb), so that
+    /// a second pressure correction can restore continuity. Fixed nodes do
+    /// not move. Uses the first two BiCGSTAB work vectors.
+    fn add_neighbour_correction(&mut self, u: &mut [f64], p_corr: &[f64]) {
+        let mut w = std::mem::take(&mut self.work);
+        {
+            let [first, second, ..] = &mut w;
+            first.fill(0.0);
+            self.correct(first, p_corr);
+            self.apply(first, second);
+            let (du, adu) = (&*first, &*second);
+            let this = &*self;
+            for_chunks_mut(u, |o, uc| {
+                for (t, ui) in uc.iter_mut().enumerate() {
+                    let idx = o + t;
+                    if this.kind[idx] != NodeKind::Fixed {
+                        *ui += du[idx] - adu[idx] / this.a_sum[idx];
+                    }
+                }
+            });
+        }
+        self.work = w;
     }
 
     /// r = rhs − A u.

@@ -792,3 +792,116 @@ fn momentum_matrix_has_the_seven_point_structure() {
         assert!(interior_rows > 0);
     }
 }
+
+/// PISO's neighbour corrector reaches the same solution as SIMPLEC alone in
+/// far fewer outer iterations where convection couples neighbours strongly
+/// (gas at up to 5 m/s, a Courant number up to 0.5, through a column whose
+/// lower half holds particles: SIMPLEC takes 27 outer iterations, the
+/// corrector 8).
+#[test]
+fn neighbour_corrector_converges_to_the_simplec_solution_in_fewer_iterations() {
+    let grid = Grid::from_extent([6, 5, 10], [0.06, 0.05, 0.10], [0.0; 3]).unwrap();
+    let boundary = BoundaryLayout::new(
+        &grid,
+        vec![
+            Patch {
+                name: "distributor".into(),
+                side: Side::ZMin,
+                region: PatchRegion::Whole,
+                kind: BoundaryKind::VelocityInlet {
+                    superficial_velocity: 0.6,
+                },
+            },
+            opening(Side::ZMax, 0.0),
+        ],
+    )
+    .unwrap();
+    let dt = 1e-3;
+    const AMP: f64 = 5.0;
+    // Particles in the lower half (a bed), gas alone above (the freeboard).
+    fn lower_half<L: Location>(mut c: FaceCoupling<L>) -> FaceCoupling<L> {
+        let top = c.drag.dims()[2] / 2;
+        for n in 0..c.drag.len() {
+            if c.drag.ijk_of(n)[2] >= top {
+                for f in [
+                    &mut c.drag,
+                    &mut c.pressure_volume,
+                    &mut c.source,
+                    &mut c.particle_volume,
+                    &mut c.flux_drag,
+                    &mut c.flux_pressure,
+                    &mut c.flux_explicit,
+                ] {
+                    f[n] = 0.0;
+                }
+            }
+        }
+        c
+    }
+    let coupling = Coupling {
+        x: lower_half(random_sums::<XFace>(&grid, 11, dt)),
+        y: lower_half(random_sums::<YFace>(&grid, 12, dt)),
+        z: lower_half(random_sums::<ZFace>(&grid, 13, dt)),
+    };
+    let mut start = FluidState::at_rest(&grid);
+    start.velocity.x = noise(&grid, 17, -AMP, AMP);
+    start.velocity.y = noise(&grid, 18, -AMP, AMP);
+    start.velocity.z = noise(&grid, 19, -AMP, AMP);
+    let run = |correction| {
+        let mut fluid = FluidSolver::new(
+            &grid,
+            &boundary,
+            FluidProperties { density: 1.2 },
+            FluidSettings {
+                velocity_correction: correction,
+                outer_iterations: 300,
+                ..settings(PressureSolver::MultigridCg)
+            },
+        )
+        .unwrap();
+        let mut state = start.clone();
+        let report = fluid
+            .step(&mut state, &coupling, [0.0, 0.0, -G], dt)
+            .unwrap();
+        assert!(report.converged, "{correction:?}: {report:?}");
+        assert!(report.continuity_residual < 1e-12, "{report:?}");
+        (state, report)
+    };
+    let (simplec, slow) = run(VelocityCorrection::Simplec);
+    let (piso, fast) = run(VelocityCorrection::NeighbourCorrector);
+    assert!(
+        slow.outer_iterations >= 8,
+        "the test needs a case SIMPLEC finds hard: {slow:?}"
+    );
+    assert!(
+        2 * fast.outer_iterations <= slow.outer_iterations,
+        "{} against {} outer iterations",
+        fast.outer_iterations,
+        slow.outer_iterations
+    );
+    let speed = max_abs(simplec.velocity.z.as_slice()).max(max_abs(simplec.velocity.x.as_slice()));
+    for (a, b) in [
+        (simplec.velocity.x.as_slice(), piso.velocity.x.as_slice()),
+        (simplec.velocity.y.as_slice(), piso.velocity.y.as_slice()),
+        (simplec.velocity.z.as_slice(), piso.velocity.z.as_slice()),
+    ] {
+        let worst = a
+            .iter()
+            .zip(b)
+            .fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
+        assert!(worst <= 1e-8 * speed, "velocities differ by {worst}");
+    }
+    let p_scale = max_abs(simplec.pressure.as_slice());
+    let worst = simplec
+        .pressure
+        .as_slice()
+        .iter()
+        .zip(piso.pressure.as_slice())
+        .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+    assert!(
+        worst <= 1e-8 * p_scale,
+        "pressures differ by {worst} of {p_scale}"
+    );
+    let div = mixture_divergence(&grid, &boundary, &piso, &coupling);
+    assert!(max_abs(&div) * dt / grid.cell_volume() < 1e-12);
+}

@@ -243,6 +243,32 @@ pub struct SolverConfig {
     /// Outer iterations stop when the velocity change falls below this (m/s).
     #[serde(default = "default_outer_tolerance")]
     pub outer_tolerance: f64,
+    /// How each outer iteration corrects the velocity (default `Simplec`).
+    #[serde(default)]
+    pub velocity_correction: VelocityCorrectionConfig,
+}
+
+/// How each outer iteration corrects the velocity after its momentum solve
+/// (`mppic_fluid::VelocityCorrection`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum VelocityCorrectionConfig {
+    /// One SIMPLEC pressure correction per outer iteration.
+    #[default]
+    Simplec,
+    /// SIMPLEC, then PISO's second corrector (the neighbour velocity
+    /// corrections SIMPLEC leaves out) and a second pressure correction:
+    /// far fewer outer iterations where convection is strong (a bubbling
+    /// bed), a second pressure solve in each.
+    NeighbourCorrector,
+}
+
+impl From<VelocityCorrectionConfig> for mppic_fluid::VelocityCorrection {
+    fn from(c: VelocityCorrectionConfig) -> Self {
+        match c {
+            VelocityCorrectionConfig::Simplec => Self::Simplec,
+            VelocityCorrectionConfig::NeighbourCorrector => Self::NeighbourCorrector,
+        }
+    }
 }
 
 fn momentum_defaults() -> ToleranceConfig {
@@ -274,6 +300,7 @@ impl Default for SolverConfig {
             pressure: pressure_defaults(),
             outer_iterations: default_outer(),
             outer_tolerance: default_outer_tolerance(),
+            velocity_correction: VelocityCorrectionConfig::Simplec,
         }
     }
 }

@@ -381,6 +381,7 @@ impl Simulation {
             outer_iterations: s.outer_iterations,
             outer_tolerance: s.outer_tolerance,
             pressure_solver: PressureSolver::MultigridCg,
+            velocity_correction: s.velocity_correction.into(),
             ..FluidSettings::default()
         };
         let fluid = FluidSolver::new(

@@ -582,9 +582,11 @@ impl FluidSolver {
                 && self.settings.velocity_correction == VelocityCorrection::NeighbourCorrector
             {
                 // PISO's second corrector: the neighbour part of the
-                // velocity correction, then continuity again.
-                let p_corr = &self.p_corr;
+                // velocity correction, then continuity again, whose particle
+                // flows must see the corrected pressure's gradient.
+                let (p_corr, pressure) = (&self.p_corr, state.pressure.as_slice());
                 each_component(&mut self.sets, &mut state.velocity, |set, u| {
+                    set.pressure_gradient(pressure);
                     set.add_neighbour_correction(u, p_corr)
                 });
                 outcome = self.correct_pressure(&views, state, &mut first_rhs_norm);

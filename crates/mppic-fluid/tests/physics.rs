@@ -904,4 +904,27 @@ fn neighbour_corrector_converges_to_the_simplec_solution_in_fewer_iterations() {
     );
     let div = mixture_divergence(&grid, &boundary, &piso, &coupling);
     assert!(max_abs(&div) * dt / grid.cell_volume() < 1e-12);
+    // Continuity holds after every correction, not only at convergence:
+    // one outer iteration, far from converged, still leaves the mixture
+    // divergence-free (the second correction's particle flows must see the
+    // pressure the first one corrected).
+    let mut fluid = FluidSolver::new(
+        &grid,
+        &boundary,
+        FluidProperties { density: 1.2 },
+        FluidSettings {
+            velocity_correction: VelocityCorrection::NeighbourCorrector,
+            outer_iterations: 1,
+            ..settings(PressureSolver::MultigridCg)
+        },
+    )
+    .unwrap();
+    let mut state = start.clone();
+    let report = fluid
+        .step(&mut state, &coupling, [0.0, 0.0, -G], dt)
+        .unwrap();
+    assert!(!report.converged);
+    assert!(report.continuity_residual < 1e-12, "{report:?}");
+    let div = mixture_divergence(&grid, &boundary, &state, &coupling);
+    assert!(max_abs(&div) * dt / grid.cell_volume() < 1e-12);
 }

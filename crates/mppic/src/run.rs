@@ -109,16 +109,26 @@ pub fn run_case(
         if !diag.converged {
             summary.unconverged_steps += 1;
             if summary.unconverged_steps == 1 {
-                bar.println(format!(
+                let warning = format!(
                     "warning: step {} (t = {:.6} s): the fluid solve did not reach its tolerance \
                      ({} outer, {} pressure iterations; continuity residual {:.2e}); \
-                     later ones are counted in the summary and recorded per step",
+                     later ones are counted in the summary and recorded per step. Where \
+                     fast gas couples neighbouring faces strongly (a bubbling bed), \
+                     `solver: Solver(velocity_correction: NeighbourCorrector)` converges \
+                     in far fewer outer iterations",
                     diag.step,
                     diag.time,
                     diag.outer_iterations,
                     diag.pressure_iterations,
                     diag.continuity_residual
-                ));
+                );
+                // A hidden bar (output not a terminal, as in a log) drops
+                // its println: the warning must reach the log all the same.
+                if bar.is_hidden() {
+                    eprintln!("{warning}");
+                } else {
+                    bar.println(warning);
+                }
             }
         }
         let elapsed = started.elapsed().as_secs_f64();

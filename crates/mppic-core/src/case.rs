@@ -397,6 +397,7 @@ pub const FIELD_PATHS: &[&str] = &[
     "solver.pressure",
     "solver.outer_iterations",
     "solver.outer_tolerance",
+    "solver.velocity_correction",
     "output",
     "output.interval",
     "output.parcels",

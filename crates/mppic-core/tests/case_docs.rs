@@ -114,3 +114,38 @@ fn shipped_cases_parse_and_validate() {
         );
     }
 }
+
+/// The velocity correction is chosen by name, defaults to SIMPLEC, and a
+/// misspelt name is an error that names the field's place in the file.
+#[test]
+fn velocity_correction_is_read_by_name() {
+    let path = root().join("cases/fluidized-bed.ron");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let shipped = CaseFile::parse(&text, &path).unwrap();
+    assert_eq!(
+        shipped.solver.velocity_correction,
+        mppic_core::case::VelocityCorrectionConfig::Simplec
+    );
+    let anchor = "    time: Time(";
+    assert!(text.contains(anchor));
+    let with = text.replacen(
+        anchor,
+        "    solver: Solver(velocity_correction: NeighbourCorrector),\n    time: Time(",
+        1,
+    );
+    let chosen = CaseFile::parse(&with, &path).unwrap();
+    assert_eq!(
+        chosen.solver.velocity_correction,
+        mppic_core::case::VelocityCorrectionConfig::NeighbourCorrector
+    );
+    let misspelt = text.replacen(
+        anchor,
+        "    solver: Solver(velocity_correction: Piso),\n    time: Time(",
+        1,
+    );
+    let err = CaseFile::parse(&misspelt, &path).unwrap_err().to_string();
+    assert!(
+        err.contains("Piso") && err.contains("fluidized-bed.ron"),
+        "{err}"
+    );
+}

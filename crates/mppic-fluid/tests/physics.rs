@@ -847,14 +847,16 @@ fn neighbour_corrector_converges_to_the_simplec_solution_in_fewer_iterations() {
     start.velocity.x = noise(&grid, 17, -AMP, AMP);
     start.velocity.y = noise(&grid, 18, -AMP, AMP);
     start.velocity.z = noise(&grid, 19, -AMP, AMP);
-    let run = |correction| {
+    // One step from `start`; continuity must hold after every step, at
+    // convergence or not.
+    let run = |correction, outer_iterations| {
         let mut fluid = FluidSolver::new(
             &grid,
             &boundary,
             FluidProperties { density: 1.2 },
             FluidSettings {
                 velocity_correction: correction,
-                outer_iterations: 300,
+                outer_iterations,
                 ..settings(PressureSolver::MultigridCg)
             },
         )
@@ -863,12 +865,17 @@ fn neighbour_corrector_converges_to_the_simplec_solution_in_fewer_iterations() {
         let report = fluid
             .step(&mut state, &coupling, [0.0, 0.0, -G], dt)
             .unwrap();
-        assert!(report.converged, "{correction:?}: {report:?}");
-        assert!(report.continuity_residual < 1e-12, "{report:?}");
+        assert!(
+            report.continuity_residual < 1e-12,
+            "{correction:?}: {report:?}"
+        );
+        let div = mixture_divergence(&grid, &boundary, &state, &coupling);
+        assert!(max_abs(&div) * dt / grid.cell_volume() < 1e-12);
         (state, report)
     };
-    let (simplec, slow) = run(VelocityCorrection::Simplec);
-    let (piso, fast) = run(VelocityCorrection::NeighbourCorrector);
+    let (simplec, slow) = run(VelocityCorrection::Simplec, 300);
+    let (piso, fast) = run(VelocityCorrection::NeighbourCorrector, 300);
+    assert!(slow.converged && fast.converged, "{slow:?} {fast:?}");
     assert!(
         slow.outer_iterations >= 8,
         "the test needs a case SIMPLEC finds hard: {slow:?}"
@@ -879,52 +886,28 @@ fn neighbour_corrector_converges_to_the_simplec_solution_in_fewer_iterations() {
         fast.outer_iterations,
         slow.outer_iterations
     );
-    let speed = max_abs(simplec.velocity.z.as_slice()).max(max_abs(simplec.velocity.x.as_slice()));
-    for (a, b) in [
-        (simplec.velocity.x.as_slice(), piso.velocity.x.as_slice()),
-        (simplec.velocity.y.as_slice(), piso.velocity.y.as_slice()),
-        (simplec.velocity.z.as_slice(), piso.velocity.z.as_slice()),
-    ] {
+    let differ = |a: &[f64], b: &[f64]| {
         let worst = a
             .iter()
             .zip(b)
             .fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
-        assert!(worst <= 1e-8 * speed, "velocities differ by {worst}");
+        worst / max_abs(a)
+    };
+    for (a, b) in [
+        (simplec.velocity.x.as_slice(), piso.velocity.x.as_slice()),
+        (simplec.velocity.y.as_slice(), piso.velocity.y.as_slice()),
+        (simplec.velocity.z.as_slice(), piso.velocity.z.as_slice()),
+        (simplec.pressure.as_slice(), piso.pressure.as_slice()),
+    ] {
+        let d = differ(a, b);
+        assert!(
+            d <= 1e-8,
+            "the corrections differ by {d} of the field's largest value"
+        );
     }
-    let p_scale = max_abs(simplec.pressure.as_slice());
-    let worst = simplec
-        .pressure
-        .as_slice()
-        .iter()
-        .zip(piso.pressure.as_slice())
-        .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
-    assert!(
-        worst <= 1e-8 * p_scale,
-        "pressures differ by {worst} of {p_scale}"
-    );
-    let div = mixture_divergence(&grid, &boundary, &piso, &coupling);
-    assert!(max_abs(&div) * dt / grid.cell_volume() < 1e-12);
-    // Continuity holds after every correction, not only at convergence:
-    // one outer iteration, far from converged, still leaves the mixture
-    // divergence-free (the second correction's particle flows must see the
-    // pressure the first one corrected).
-    let mut fluid = FluidSolver::new(
-        &grid,
-        &boundary,
-        FluidProperties { density: 1.2 },
-        FluidSettings {
-            velocity_correction: VelocityCorrection::NeighbourCorrector,
-            outer_iterations: 1,
-            ..settings(PressureSolver::MultigridCg)
-        },
-    )
-    .unwrap();
-    let mut state = start.clone();
-    let report = fluid
-        .step(&mut state, &coupling, [0.0, 0.0, -G], dt)
-        .unwrap();
-    assert!(!report.converged);
-    assert!(report.continuity_residual < 1e-12, "{report:?}");
-    let div = mixture_divergence(&grid, &boundary, &state, &coupling);
-    assert!(max_abs(&div) * dt / grid.cell_volume() < 1e-12);
+    // One outer iteration, far from converged, still leaves the mixture
+    // divergence-free (`run` checks it): the second correction's particle
+    // flows must see the pressure the first one corrected.
+    let (_, once) = run(VelocityCorrection::NeighbourCorrector, 1);
+    assert!(!once.converged);
 }

@@ -20,6 +20,9 @@
 //!   mean-free-path cap of Eqs. (42)–(43); Fig. 1's particles A, B, C.
 //! - [`friction`]: optional Coulomb friction where a packed bed rests on a
 //!   boundary, with the contact pressure its columns carry (issue 9).
+//! - [`relief`]: optional overpack relief, a grid-level projection that
+//!   spreads θp above a ceiling just over close pack to the neighbouring
+//!   cells and displaces the parcels with it (issue 9).
 //! - [`walls`]: Eq. (27) traced through the box, reflecting off walls and
 //!   leaving through openings ([`openings`]).
 //! - [`injection`]: feeding parcels through an inlet patch.
@@ -64,6 +67,7 @@ pub mod ledger;
 pub mod openings;
 pub mod parcels;
 pub mod placement;
+pub mod relief;
 pub mod stress;
 pub mod update;
 pub mod walls;
@@ -74,6 +78,7 @@ pub use injection::{InjectionSpec, InjectionVelocity, Injector};
 pub use ledger::MassLedger;
 pub use parcels::{CellSort, Parcels, RadiusDistribution, Species};
 pub use placement::{place, BoxRegion, Placement, PlacementPattern, PlacementReport};
+pub use relief::{OverpackRelief, ReliefField};
 pub use stress::{CellStatistics, HarrisCrighton, Lun, StressModel};
 pub use update::{
     Gathered, MeanFreePath, MeanVelocity, ParcelProperties, StepConstants, StressLimiter,

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use mppic_grid::{BoundaryKind, PatchRegion, Side};
 use mppic_particles::friction::Friction;
 use mppic_particles::placement::PlacementPattern;
+use mppic_particles::relief::OverpackRelief;
 use mppic_particles::update::StressLimiter;
 use mppic_particles::walls::WallReflection;
 use mppic_particles::{DragModel, Species, StressModel};
@@ -135,6 +136,12 @@ pub struct StressConfig {
     /// default) is the paper as written.
     #[serde(default)]
     pub friction: Option<Friction>,
+    /// Overpack relief: a grid-level projection that spreads θp above a
+    /// ceiling just over close pack to the neighbouring cells and displaces
+    /// the parcels with it (`mppic_particles::relief`). `None` (the
+    /// default) is the paper as written.
+    #[serde(default)]
+    pub relief: Option<OverpackRelief>,
 }
 
 fn default_true() -> bool {
@@ -372,6 +379,10 @@ pub const FIELD_PATHS: &[&str] = &[
     "stress.friction.coefficient",
     "stress.friction.onset",
     "stress.friction.min_load_share",
+    "stress.relief",
+    "stress.relief.ceiling",
+    "stress.relief.tolerance",
+    "stress.relief.passes",
     "boundaries",
     "boundaries.name",
     "boundaries.side",

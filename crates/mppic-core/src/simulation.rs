@@ -44,6 +44,7 @@ use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, Inj
 use mppic_particles::ledger::MassLedger;
 use mppic_particles::parcels::{cell_index_of, particle_volume};
 use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
+use mppic_particles::relief::{OverpackRelief, ReliefField};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
 use mppic_particles::update::{
     drag_velocity, split_from_drag_velocity, update_velocity_split, ContactReaction, Gathered,
@@ -159,6 +160,9 @@ pub struct StepDiagnostics {
     pub injected: usize,
     /// Parcels that left this step.
     pub left: usize,
+    /// Cells the overpack relief found above its ceiling after this step's
+    /// move (`stress.relief`; 0 without it).
+    pub relieved_cells: usize,
     /// Wall time of the step (s).
     pub wall_seconds: f64,
     /// Wall time of each stage (s).
@@ -279,6 +283,8 @@ struct StressState {
     mean: Option<MeanVelocityState>,
     /// The contact pressure friction reads (with friction only).
     contact_load: Option<ContactLoad>,
+    /// The overpack relief and its grid state (with `stress.relief` only).
+    relief: Option<(OverpackRelief, ReliefField)>,
 }
 
 /// Σ S n m u and Σ S n m per face set, and their ratio Ūp.
@@ -414,6 +420,7 @@ impl Simulation {
                 drag_velocity: Vec::new(),
                 statistics: cfg.model.needs_statistics().then(CellStatistics::new),
                 contact_load: cfg.friction.map(|_| ContactLoad::new()),
+                relief: cfg.relief.map(|r| (r, ReliefField::new(&grid))),
                 mean: needs_mean.then(|| MeanVelocityState {
                     momentum: FaceFields::zeros(&grid),
                     mass: FaceFields::zeros(&grid),
@@ -608,6 +615,64 @@ impl Simulation {
         self.last = self.diagnostics_now();
         self.stepped = false;
         Ok(())
+    }
+
+    /// Overpack relief (`stress.relief`, [`mppic_particles::relief`]): up to
+    /// `max_passes` passes of the grid projection over the cells whose
+    /// parcels move, each displacing the parcels along the face
+    /// displacement (interpolated with Eqs. 20, 22) and re-mapping θp; they
+    /// stop once no such cell is above the ceiling.
+    /// Velocities are left alone. Returns the cells above the ceiling before
+    /// the first pass (0 without relief). The same bits for any thread count:
+    /// the grid part is sequential and each parcel moves on its own.
+    fn relieve(&mut self, max_passes: usize) -> usize {
+        // Taken out for the passes (a move, no allocation), so that the
+        // re-mapping can borrow the simulation.
+        let Some(stress) = self.stress.as_mut() else {
+            return 0;
+        };
+        let close_pack = stress.model.close_pack();
+        let Some((relief, mut field)) = stress.relief.take() else {
+            return 0;
+        };
+        let (ceiling, tolerance) = (relief.ceiling_fraction(close_pack), relief.tolerance);
+        let mut first = None;
+        for _ in 0..max_passes {
+            field.mark_moving(
+                &self.sorter,
+                &self.parcels,
+                &self.species,
+                self.gravity,
+                self.dt,
+            );
+            let relieved = field.solve(&self.grid, self.theta_p.as_slice(), ceiling, tolerance);
+            first.get_or_insert(relieved);
+            if relieved == 0 {
+                break;
+            }
+            let lo = DVec3::from_array(self.grid.origin());
+            let hi = DVec3::from_array(self.grid.upper());
+            let interp = &self.interp;
+            let displacement = field.displacement();
+            self.parcels
+                .position
+                .par_chunks_mut(CHUNK)
+                .for_each(|chunk| {
+                    for x in chunk.iter_mut() {
+                        let d = gather_faces(interp, &interp.stencil(*x), displacement);
+                        if d != DVec3::ZERO {
+                            // The displacement vanishes on the box's faces,
+                            // so this clamp only guards round-off.
+                            *x = (*x + d).clamp(lo, hi);
+                        }
+                    }
+                });
+            self.sort_and_map();
+        }
+        if let Some(stress) = self.stress.as_mut() {
+            stress.relief = Some((relief, field));
+        }
+        first.unwrap_or(0)
     }
 
     /// Sort parcels by cell, rebuild the layer offsets, map θp (Eq. 17).
@@ -1174,6 +1239,12 @@ impl Simulation {
         }
         self.sort_and_map();
         let (given, held) = self.apply_reactions(parcels_updated);
+        let passes = self
+            .stress
+            .as_ref()
+            .and_then(|s| s.relief.as_ref())
+            .map_or(0, |(r, _)| r.passes as usize);
+        let relieved = self.relieve(passes);
         // What no cell took stays with the limiter as an external push: book
         // it with the walls, so `stress` keeps only the internal part.
         particle_forces.stress += given + held;
@@ -1188,6 +1259,7 @@ impl Simulation {
         diag.converged = report.converged;
         diag.injected = injected;
         diag.left = left;
+        diag.relieved_cells = relieved;
         lap(&mut stages.sort_and_map);
         diag.stages = stages;
         diag.particle_forces = particle_forces;

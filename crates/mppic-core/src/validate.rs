@@ -430,6 +430,12 @@ impl CaseFile {
                     });
                 }
             }
+            if let Some(r) = stress.relief {
+                r.validate().map_err(|e| Problem {
+                    path: vec![key("stress"), key("relief")],
+                    message: e.to_string(),
+                })?;
+            }
         }
         for (i, b) in self.boundaries.iter().enumerate() {
             let p = |k| vec![key("boundaries"), Segment::Index(i), key(k)];

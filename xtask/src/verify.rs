@@ -856,6 +856,12 @@ struct BedRun {
     max_at: ([usize; 3], f64),
     /// The averaging window, as the check labels print it ("1–3 s").
     window: String,
+    /// Steps in which the overpack relief found a cell above its ceiling,
+    /// and the most cells it found in one step.
+    relieved: (usize, usize),
+    /// Steps whose fluid solve stopped at the outer-iteration cap.
+    unconverged: usize,
+    steps: usize,
     /// Buoyant weight per area at the end, m g (1 − ρf/ρp) / A (Pa).
     buoyant_weight: f64,
     outcome: Result<(), String>,
@@ -913,8 +919,16 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
     let mut sum_law = 0.0;
     let mut max_at = ([0; 3], 0.0);
     let mut samples = 0usize;
+    let (mut relieved, mut unconverged, mut steps) = ((0, 0), 0, 0);
     let outcome = run_to(&mut sim, end, |sim| {
         let t = sim.time();
+        let d = sim.last_diagnostics();
+        steps += 1;
+        unconverged += usize::from(!d.converged);
+        if d.relieved_cells > 0 {
+            relieved.0 += 1;
+            relieved.1 = relieved.1.max(d.relieved_cells);
+        }
         let p = metrics::plane_average(sim.fluid().pressure.as_slice(), grid.cells(), 2);
         // The inlet face pressure, extrapolated from the two lowest centres.
         let inlet = p[0] + 0.5 * (p[0] - p[1]);
@@ -966,6 +980,9 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
         max_after,
         max_at,
         window: format!("{window_start}–{end} s"),
+        relieved,
+        unconverged,
+        steps,
         buoyant_weight: sim.last_diagnostics().mass_inside * g * (1.0 - rho_f / rho_p) / area,
         outcome,
         seconds: started.elapsed().as_secs_f64(),
@@ -1098,6 +1115,7 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
         true,
     ));
     finite_and_mass(&l, &still.sim, &still.outcome, still.seconds, &mut rows);
+    bed_activity(&l, &still, &mut rows);
     // Three times minimum fluidization: bubbling.
     let l = label(0.60);
     let window = &bubbling.window;
@@ -1149,5 +1167,30 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
         bubbling.seconds,
         &mut rows,
     );
+    bed_activity(&l, &bubbling, &mut rows);
     rows
+}
+
+/// Reported rows: how often the overpack relief acted and the fluid solve
+/// stopped at its cap.
+fn bed_activity(label: &str, run: &BedRun, rows: &mut Vec<Row>) {
+    rows.push(row(
+        label,
+        "overpack relief: steps it acted in, most cells in a step",
+        format!(
+            "{} of {} steps, at most {} cells",
+            run.relieved.0, run.steps, run.relieved.1
+        ),
+        "reported",
+        run.seconds,
+        true,
+    ));
+    rows.push(row(
+        label,
+        "fluid steps stopped at the outer-iteration cap",
+        format!("{} of {}", run.unconverged, run.steps),
+        "reported",
+        run.seconds,
+        true,
+    ));
 }

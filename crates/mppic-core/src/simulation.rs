@@ -230,7 +230,8 @@ pub struct StageTimes {
     pub stress: f64,
     /// Velocity update, move, walls (step 5).
     pub update: f64,
-    /// Exits, inlets, sort, θp map, diagnostics (step 6).
+    /// Exits, inlets, sort, θp map, contact reactions, the overpack relief,
+    /// diagnostics (step 6).
     pub sort_and_map: f64,
 }
 
@@ -618,14 +619,14 @@ impl Simulation {
     }
 
     /// Overpack relief (`stress.relief`, [`mppic_particles::relief`]): up to
-    /// `max_passes` passes of the grid projection over the cells whose
-    /// parcels move, each displacing the parcels along the face
-    /// displacement (interpolated with Eqs. 20, 22) and re-mapping θp; they
-    /// stop once no such cell is above the ceiling.
-    /// Velocities are left alone. Returns the cells above the ceiling before
-    /// the first pass (0 without relief). The same bits for any thread count:
-    /// the grid part is sequential and each parcel moves on its own.
-    fn relieve(&mut self, max_passes: usize) -> usize {
+    /// `passes` passes of the grid projection over the cells whose parcels
+    /// move, each displacing the parcels along the face displacement
+    /// (interpolated with Eqs. 20, 22) and re-mapping θp; they stop once no
+    /// such cell is above the ceiling. Velocities are left alone. Returns
+    /// the moving cells above the ceiling before the first pass (0 without
+    /// relief). The same bits for any thread count: the grid part is
+    /// sequential and each parcel moves on its own.
+    fn relieve(&mut self) -> usize {
         // Taken out for the passes (a move, no allocation), so that the
         // re-mapping can borrow the simulation.
         let Some(stress) = self.stress.as_mut() else {
@@ -637,7 +638,7 @@ impl Simulation {
         };
         let (ceiling, tolerance) = (relief.ceiling_fraction(close_pack), relief.tolerance);
         let mut first = None;
-        for _ in 0..max_passes {
+        for _ in 0..relief.passes {
             field.mark_moving(
                 &self.sorter,
                 &self.parcels,
@@ -1239,12 +1240,7 @@ impl Simulation {
         }
         self.sort_and_map();
         let (given, held) = self.apply_reactions(parcels_updated);
-        let passes = self
-            .stress
-            .as_ref()
-            .and_then(|s| s.relief.as_ref())
-            .map_or(0, |(r, _)| r.passes as usize);
-        let relieved = self.relieve(passes);
+        let relieved = self.relieve();
         // What no cell took stays with the limiter as an external push: book
         // it with the walls, so `stress` keeps only the internal part.
         particle_forces.stress += given + held;

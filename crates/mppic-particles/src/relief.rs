@@ -189,7 +189,8 @@ pub struct ReliefField {
 }
 
 impl ReliefField {
-    /// Zeroed state for `grid`.
+    /// Zeroed state for `grid`, every cell counted as moving until
+    /// [`ReliefField::mark_moving`] says otherwise.
     pub fn new(grid: &Grid) -> Self {
         let cells = grid.cell_count();
         Self {
@@ -239,12 +240,6 @@ impl ReliefField {
                 }
                 *moving = energy > mass * rest;
             });
-    }
-
-    /// Mark every cell as moving (all are relieved), for a caller that
-    /// has no parcels to test.
-    pub fn mark_all_moving(&mut self) {
-        self.moving.fill(true);
     }
 
     /// One pass's grid part: the excess of `theta` (cell θp, in the grid's
@@ -473,6 +468,43 @@ mod tests {
         assert_eq!(relief.solve(&g, &theta, 0.6, 0.0), 1);
         let shift = face_value(relief.displacement(), Axis::X, [1, 0, 0]);
         assert_eq!(shift, MAX_SHIFT * 0.02);
+    }
+
+    #[test]
+    fn only_cells_whose_parcels_move_are_relieved() {
+        use crate::parcels::RadiusDistribution;
+        let g = Grid::new([2, 1, 1], [0.01; 3], [0.0; 3]).unwrap();
+        let species = [Species {
+            name: "sand".into(),
+            density: 2500.0,
+            radius: RadiusDistribution::Single { radius: 2.5e-4 },
+        }];
+        let (gravity, dt) = (DVec3::new(0.0, 0.0, -10.0), 1e-3);
+        // |g|Δt = 0.01 m/s. Cell 0: a parcel at rest and one at 0.012 m/s,
+        // the same mass, so the rms speed is 0.0085 m/s: at rest. Cell 1:
+        // one parcel at 0.0101 m/s: moving.
+        let mut parcels = Parcels::new();
+        parcels.push(
+            DVec3::new(0.002, 0.005, 0.005),
+            DVec3::ZERO,
+            2.5e-4,
+            10.0,
+            0,
+        );
+        let slow = DVec3::new(0.0, 0.0, -0.012);
+        parcels.push(DVec3::new(0.004, 0.005, 0.005), slow, 2.5e-4, 10.0, 0);
+        let fast = DVec3::new(0.0101, 0.0, 0.0);
+        parcels.push(DVec3::new(0.015, 0.005, 0.005), fast, 2.5e-4, 10.0, 0);
+        let mut sort = CellSort::new();
+        sort.sort(&g, &mut parcels);
+        let mut relief = ReliefField::new(&g);
+        relief.mark_moving(&sort, &parcels, &species, gravity, dt);
+        // Both cells overpacked: only the moving one is relieved.
+        assert_eq!(relief.solve(&g, &[0.8, 0.8], 0.63, 0.0), 1);
+        assert_eq!(relief.excess(), &[0.0, 0.8 - 0.63]);
+        // With no gravity any motion counts.
+        relief.mark_moving(&sort, &parcels, &species, DVec3::ZERO, dt);
+        assert_eq!(relief.solve(&g, &[0.8, 0.8], 0.63, 0.0), 2);
     }
 
     #[test]

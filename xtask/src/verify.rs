@@ -861,6 +861,7 @@ struct BedRun {
     relieved: (usize, usize),
     /// Steps whose fluid solve stopped at the outer-iteration cap.
     unconverged: usize,
+    /// Steps run.
     steps: usize,
     /// Buoyant weight per area at the end, m g (1 − ρf/ρp) / A (Pa).
     buoyant_weight: f64,

@@ -133,17 +133,52 @@ impl Row {
 
 /// Step `sim` to `end`, calling `observe` after every step; stops on the
 /// first error and reports it.
-fn run_to(
-    sim: &mut Simulation,
-    end: f64,
-    mut observe: impl FnMut(&Simulation),
-) -> Result<(), String> {
+fn run_to(sim: &mut Simulation, end: f64, mut observe: impl FnMut(&Simulation)) -> Outcome {
     let steps = ((end - sim.time()) / sim.dt()).round() as u64;
+    let mut outcome = Outcome::default();
     for _ in 0..steps {
-        sim.step().map_err(|e| e.to_string())?;
+        if !outcome.step(sim) {
+            break;
+        }
         observe(sim);
     }
-    Ok(())
+    outcome
+}
+
+/// How a verify run went: stopped or not, and how many of its steps' fluid
+/// solves stopped at the outer-iteration cap.
+#[derive(Debug)]
+struct Outcome {
+    result: Result<(), String>,
+    steps: usize,
+    capped: usize,
+}
+
+impl Default for Outcome {
+    fn default() -> Self {
+        Self {
+            result: Ok(()),
+            steps: 0,
+            capped: 0,
+        }
+    }
+}
+
+impl Outcome {
+    /// One step of `sim`, counted; false once it has failed.
+    fn step(&mut self, sim: &mut Simulation) -> bool {
+        match sim.step() {
+            Ok(d) => {
+                self.steps += 1;
+                self.capped += usize::from(!d.converged);
+                true
+            }
+            Err(e) => {
+                self.result = Err(e.to_string());
+                false
+            }
+        }
+    }
 }
 
 fn near(t: f64, mark: f64, dt: f64) -> bool {
@@ -160,14 +195,14 @@ fn profile(sim: &Simulation, axis: usize) -> (Vec<f64>, Vec<f64>) {
 fn finite_and_mass(
     label: &str,
     sim: &Simulation,
-    outcome: &Result<(), String>,
+    outcome: &Outcome,
     seconds: f64,
     rows: &mut Vec<Row>,
 ) {
     let d = sim.last_diagnostics();
     let scale = d.mass_inside.max(d.mass_in).max(1e-300);
-    let ok = outcome.is_ok() && (d.mass_imbalance.abs() <= 1e-12 * scale);
-    let measured = match outcome {
+    let ok = outcome.result.is_ok() && (d.mass_imbalance.abs() <= 1e-12 * scale);
+    let measured = match &outcome.result {
         Ok(()) => format!(
             "finite; mass imbalance {:.1e} of {:.3e} kg",
             d.mass_imbalance, d.mass_inside
@@ -181,6 +216,14 @@ fn finite_and_mass(
         "no NaN/Inf; |imbalance| ≤ 1e-12 × mass",
         seconds,
         ok,
+    ));
+    rows.push(row(
+        label,
+        "fluid steps stopped at the outer-iteration cap",
+        format!("{} of {}", outcome.capped, outcome.steps),
+        "reported",
+        seconds,
+        true,
     ));
 }
 
@@ -358,13 +401,9 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
     let mut stop = false;
     let dt = sim.dt();
     let steps = ((end - sim.time()) / dt).round() as u64;
-    let mut outcome = Ok(());
+    let mut outcome = Outcome::default();
     for _ in 0..steps {
-        if stop {
-            break;
-        }
-        if let Err(e) = sim.step() {
-            outcome = Err(e.to_string());
+        if stop || !outcome.step(&mut sim) {
             break;
         }
         let (p, z) = profile(&sim, 2);
@@ -859,13 +898,9 @@ struct BedRun {
     /// Steps in which the overpack relief found a cell above its ceiling,
     /// and the most cells it found in one step.
     relieved: (usize, usize),
-    /// Steps whose fluid solve stopped at the outer-iteration cap.
-    unconverged: usize,
-    /// Steps run.
-    steps: usize,
     /// Buoyant weight per area at the end, m g (1 − ρf/ρp) / A (Pa).
     buoyant_weight: f64,
-    outcome: Result<(), String>,
+    outcome: Outcome,
     seconds: f64,
     sim: Simulation,
 }
@@ -920,12 +955,10 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
     let mut sum_law = 0.0;
     let mut max_at = ([0; 3], 0.0);
     let mut samples = 0usize;
-    let (mut relieved, mut unconverged, mut steps) = ((0, 0), 0, 0);
+    let mut relieved = (0, 0);
     let outcome = run_to(&mut sim, end, |sim| {
         let t = sim.time();
         let d = sim.last_diagnostics();
-        steps += 1;
-        unconverged += usize::from(!d.converged);
         if d.relieved_cells > 0 {
             relieved.0 += 1;
             relieved.1 = relieved.1.max(d.relieved_cells);
@@ -982,8 +1015,6 @@ fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
         max_at,
         window: format!("{window_start}–{end} s"),
         relieved,
-        unconverged,
-        steps,
         buoyant_weight: sim.last_diagnostics().mass_inside * g * (1.0 - rho_f / rho_p) / area,
         outcome,
         seconds: started.elapsed().as_secs_f64(),
@@ -1172,24 +1203,15 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
     rows
 }
 
-/// Reported rows: how often the overpack relief acted and the fluid solve
-/// stopped at its cap.
+/// A reported row: how often the overpack relief acted.
 fn bed_activity(label: &str, run: &BedRun, rows: &mut Vec<Row>) {
     rows.push(row(
         label,
         "overpack relief: steps it acted in, most cells in a step",
         format!(
             "{} of {} steps, at most {} cells",
-            run.relieved.0, run.steps, run.relieved.1
+            run.relieved.0, run.outcome.steps, run.relieved.1
         ),
-        "reported",
-        run.seconds,
-        true,
-    ));
-    rows.push(row(
-        label,
-        "fluid steps stopped at the outer-iteration cap",
-        format!("{} of {}", run.unconverged, run.steps),
         "reported",
         run.seconds,
         true,

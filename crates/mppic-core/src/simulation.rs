@@ -639,6 +639,13 @@ impl Simulation {
         let (ceiling, tolerance) = (relief.ceiling_fraction(close_pack), relief.tolerance);
         let mut first = None;
         for _ in 0..relief.passes {
+            // Most steps have no cell above the ceiling: skip the pass over
+            // the parcels that finds the moving cells.
+            let over = |&t: &f64| t - ceiling > tolerance;
+            if !self.theta_p.as_slice().iter().any(over) {
+                first.get_or_insert(0);
+                break;
+            }
             field.mark_moving(
                 &self.sorter,
                 &self.parcels,

@@ -193,7 +193,10 @@ proptest! {
         let mut plain = Simulation::new(case("")).expect("sets up");
         let mut sim = Simulation::new(case(RELIEF)).expect("sets up");
         for _ in 0..10 {
-            plain.step().expect("steps");
+            // A placement that fills a cell past θp = 1 stops the run at its
+            // first step, by design and before the relief can act (nothing
+            // moves yet); such a draw says nothing about the relief.
+            prop_assume!(plain.step().is_ok());
             sim.step().expect("steps");
         }
         prop_assert_eq!(sim.parcels().len(), plain.parcels().len());

@@ -1,5 +1,5 @@
 //! Interrupt and restart (issue 8): a run continued from a checkpoint ends
-//! bit for bit where the run that was never stopped ends, and SIGINT leaves
+//! bit for bit where the run that was never stopped ends, and SIGINT or SIGTERM leaves
 //! a complete recording and a checkpoint to continue from.
 
 mod common;
@@ -96,7 +96,24 @@ fn a_checkpoint_of_another_case_is_refused() {
 
 #[test]
 fn sigint_closes_the_recording_and_the_run_continues_from_its_checkpoint() {
-    let (straight, stopped) = (scratch("sigint-straight"), scratch("sigint-stopped"));
+    interrupt_and_continue("INT", "sigint");
+}
+
+/// SIGTERM is what a batch scheduler (Slurm, PBS) sends at a job's time
+/// limit: it must stop the run as cleanly as Ctrl-C does.
+#[test]
+fn sigterm_closes_the_recording_and_the_run_continues_from_its_checkpoint() {
+    interrupt_and_continue("TERM", "sigterm");
+}
+
+/// Run the quick-start case, send `signal` mid-run, check that the recording
+/// was closed and a checkpoint written, continue from it to the end and
+/// compare with a run that was never stopped.
+fn interrupt_and_continue(signal: &str, tag: &str) {
+    let (straight, stopped) = (
+        scratch(&format!("{tag}-straight")),
+        scratch(&format!("{tag}-stopped")),
+    );
     let case = "cases/quickstart.ron";
     let end = "2.0"; // 1000 steps: a few seconds, time to interrupt it
     let child = Command::new(env!("CARGO_BIN_EXE_mppic"))
@@ -115,7 +132,7 @@ fn sigint_closes_the_recording_and_the_run_continues_from_its_checkpoint() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Wait for the recording to exist, then a little more, then SIGINT.
+    // Wait for the recording to exist, then a little more, then the signal.
     let started = Instant::now();
     let recording = stopped.join("quickstart.mcap");
     while !recording.exists() && started.elapsed() < Duration::from_secs(30) {
@@ -123,7 +140,7 @@ fn sigint_closes_the_recording_and_the_run_continues_from_its_checkpoint() {
     }
     std::thread::sleep(Duration::from_millis(300));
     let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
         .unwrap();
     assert!(status.success());

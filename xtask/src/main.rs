@@ -4,6 +4,7 @@
 //!   against their references (BENCHMARKS.md); exits non-zero on a failure.
 
 mod bench;
+mod jobs;
 mod metrics;
 mod openfoam;
 mod plots;
@@ -38,12 +39,22 @@ enum Command {
         /// as CSV and PNG.
         #[arg(long, conflicts_with = "quick")]
         sweep: bool,
+        /// Runs side by side (default: one per core), the cores shared among
+        /// them; 1 runs the problems one after the other on every core. Each
+        /// run gives the same bits for any thread count, so the report is
+        /// the same; only the run times differ. Not used by `--sweep`, whose
+        /// run times are what it measures.
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// Run the robustness suite of cases/stress/.
     Stress {
         /// Cap every case at 0.05 s of simulated time (what CI runs).
         #[arg(long)]
         quick: bool,
+        /// Cases side by side (default: one per core), as for `verify`.
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// Time the coupled step per stage on problems C and B (case 1).
     Bench {
@@ -74,11 +85,20 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
-        Command::Stress { quick } => {
-            let outcomes: Vec<_> = stress::cases()
+        Command::Stress { quick, jobs } => {
+            let cases = stress::cases();
+            let runs: Vec<_> = cases
                 .iter()
-                .map(|p| stress::run(p, quick.then_some(0.05)))
+                .map(|p| {
+                    let name = p.file_stem().map_or_else(
+                        || p.display().to_string(),
+                        |s| s.to_string_lossy().into_owned(),
+                    );
+                    jobs::Job::new(name, 1.0, move || stress::run(p, quick.then_some(0.05)))
+                })
                 .collect();
+            let layout = jobs::Layout::new(jobs, runs.len());
+            let outcomes = jobs::run_all("stress", runs, layout);
             if stress::report(&outcomes) {
                 ExitCode::SUCCESS
             } else {
@@ -171,37 +191,69 @@ fn main() -> ExitCode {
             sweep::run(&want);
             ExitCode::SUCCESS
         }
-        Command::Verify { quick, only, .. } => {
+        Command::Verify {
+            quick, only, jobs, ..
+        } => {
             let size = if quick { Size::Quick } else { Size::Full };
             let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));
-            let mut rows = Vec::new();
+            // Costs: single-thread run times (s) at each size, which only
+            // decide the starting order (the longest first).
+            let cost = |full: f64, quick: f64| if size == Size::Full { full } else { quick };
+            let mut runs: Vec<jobs::Job<'_, Vec<verify::Row>>> = Vec::new();
             if want("A") {
-                rows.extend(verify::problem_a(size));
+                runs.push(jobs::Job::new("A", cost(110.0, 15.0), move || {
+                    verify::problem_a(size)
+                }));
             }
             if want("B") {
-                let cases: &[(&str, f64)] = match size {
-                    Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737)],
+                let cases: &[(&str, f64, f64)] = match size {
+                    Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737, 20.0)],
                     Size::Full => &[
-                        ("rayleigh-taylor-a0.47.ron", 0.4737),
-                        ("rayleigh-taylor-a0.29.ron", 0.2857),
-                        ("rayleigh-taylor-a0.17.ron", 0.1667),
-                        ("rayleigh-taylor-a0.5.ron", 0.5),
+                        ("rayleigh-taylor-a0.47.ron", 0.4737, 110.0),
+                        ("rayleigh-taylor-a0.29.ron", 0.2857, 135.0),
+                        ("rayleigh-taylor-a0.17.ron", 0.1667, 160.0),
+                        ("rayleigh-taylor-a0.5.ron", 0.5, 305.0),
                     ],
                 };
-                for (file, atwood) in cases {
-                    rows.extend(verify::problem_b(file, *atwood, size));
+                for &(file, atwood, seconds) in cases {
+                    runs.push(jobs::Job::new(
+                        format!("B (A = {atwood})"),
+                        seconds,
+                        move || verify::problem_b(file, atwood, size),
+                    ));
                 }
             }
             if want("C") {
-                rows.extend(verify::problem_c(size));
+                runs.push(jobs::Job::new("C", cost(290.0, 40.0), move || {
+                    verify::problem_c(size)
+                }));
             }
             if want("D") {
-                rows.extend(verify::problem_d(size));
+                runs.push(jobs::Job::new("D", cost(220.0, 25.0), move || {
+                    verify::problem_d(size)
+                }));
             }
             if want("bed") {
-                rows.extend(verify::problem_bed(size));
+                runs.push(jobs::Job::new("bed", cost(420.0, 90.0), move || {
+                    verify::problem_bed(size)
+                }));
             }
-            if verify::report(&rows, size) {
+            let layout = jobs::Layout::new(jobs, runs.len());
+            let started = std::time::Instant::now();
+            let rows: Vec<verify::Row> = jobs::run_all("verify", runs, layout)
+                .into_iter()
+                .flatten()
+                .collect();
+            let passed = verify::report(&rows, size);
+            println!(
+                "wall time {:.0} s: {} run{} at a time on {} thread{} each (each row's run time is its own run's)",
+                started.elapsed().as_secs_f64(),
+                layout.workers,
+                if layout.workers == 1 { "" } else { "s" },
+                layout.threads,
+                if layout.threads == 1 { "" } else { "s" }
+            );
+            if passed {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::FAILURE

@@ -1,0 +1,161 @@
+//! Independent runs side by side: the verify problems and the stress cases
+//! are separate simulations, and every simulation gives the same bits for
+//! any thread count (`mppic-core/tests/thread_count.rs`), so running two of
+//! them at once on one thread each gives the same report as running them
+//! one after the other on two threads, in less time: one simulation on two
+//! threads reaches 1.5–1.6× of one thread here, two simulations reach 2×.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// One independent run: a name for the progress lines, a rough cost (any
+/// unit; the costliest start first, so the last to start are short) and the
+/// work itself.
+pub struct Job<'a, T> {
+    /// Shown when the job starts and ends.
+    pub name: String,
+    /// Expected run time relative to the other jobs (e.g. seconds).
+    pub cost: f64,
+    /// The run.
+    pub run: Box<dyn FnOnce() -> T + Send + 'a>,
+}
+
+impl<'a, T> Job<'a, T> {
+    /// A job named `name` of expected cost `cost`.
+    pub fn new(name: impl Into<String>, cost: f64, run: impl FnOnce() -> T + Send + 'a) -> Self {
+        Self {
+            name: name.into(),
+            cost,
+            run: Box::new(run),
+        }
+    }
+}
+
+/// How many jobs run at once, and on how many threads each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    /// Jobs running at once.
+    pub workers: usize,
+    /// Worker threads of each job.
+    pub threads: usize,
+}
+
+impl Layout {
+    /// `workers` jobs at once (default: one per core, at most `jobs`), the
+    /// cores shared evenly among them (at least one thread each).
+    pub fn new(workers: Option<usize>, jobs: usize) -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let workers = workers.unwrap_or(cores).clamp(1, jobs.max(1));
+        Self {
+            workers,
+            threads: (cores / workers).max(1),
+        }
+    }
+}
+
+/// Run `jobs` as `layout` says and return their results in the order given.
+/// Progress goes to stderr: a line when each job starts and when it ends.
+pub fn run_all<T: Send>(label: &str, jobs: Vec<Job<'_, T>>, layout: Layout) -> Vec<T> {
+    let total = jobs.len();
+    let mut order: Vec<usize> = (0..total).collect();
+    order.sort_by(|&a, &b| jobs[b].cost.total_cmp(&jobs[a].cost));
+    let slots: Vec<Mutex<Option<Job<'_, T>>>> =
+        jobs.into_iter().map(|j| Mutex::new(Some(j))).collect();
+    let results: Vec<Mutex<Option<T>>> = (0..total).map(|_| Mutex::new(None)).collect();
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let started = Instant::now();
+    eprintln!(
+        "{label}: {total} runs, {} at a time on {} thread{} each",
+        layout.workers,
+        layout.threads,
+        if layout.threads == 1 { "" } else { "s" }
+    );
+    std::thread::scope(|scope| {
+        for _ in 0..layout.workers {
+            scope.spawn(|| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(layout.threads)
+                    .build()
+                    .expect("a thread pool for the job");
+                loop {
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&index) = order.get(k) else {
+                        break;
+                    };
+                    let job = slots[index]
+                        .lock()
+                        .expect("job slot")
+                        .take()
+                        .expect("each job runs once");
+                    eprintln!(
+                        "{label}: start {} ({:.0} s in)",
+                        job.name,
+                        started.elapsed().as_secs_f64()
+                    );
+                    let t = Instant::now();
+                    let out = pool.install(job.run);
+                    let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
+                    eprintln!(
+                        "{label}: [{finished}/{total}] {} done in {:.1} s ({:.0} s in)",
+                        job.name,
+                        t.elapsed().as_secs_f64(),
+                        started.elapsed().as_secs_f64()
+                    );
+                    *results[index].lock().expect("result slot") = Some(out);
+                }
+            });
+        }
+    });
+    results
+        .into_iter()
+        .map(|r| r.into_inner().expect("result slot").expect("every job ran"))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn results_come_back_in_the_order_given_whatever_order_they_ran() {
+        let jobs: Vec<Job<'_, (usize, usize)>> = (0..7)
+            .map(|k| {
+                Job::new(format!("job {k}"), (k % 3) as f64, move || {
+                    (k, rayon::current_num_threads())
+                })
+            })
+            .collect();
+        let layout = Layout {
+            workers: 3,
+            threads: 2,
+        };
+        let out = run_all("test", jobs, layout);
+        assert_eq!(
+            out.iter().map(|r| r.0).collect::<Vec<_>>(),
+            (0..7).collect::<Vec<_>>()
+        );
+        // Each job ran inside its worker's pool.
+        assert!(out.iter().all(|r| r.1 == 2), "{out:?}");
+    }
+
+    #[test]
+    fn the_layout_shares_the_cores_and_never_asks_for_more_workers_than_jobs() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let l = Layout::new(Some(1), 9);
+        assert_eq!(
+            l,
+            Layout {
+                workers: 1,
+                threads: cores
+            }
+        );
+        let l = Layout::new(Some(50), 3);
+        assert_eq!(l.workers, 3);
+        assert_eq!(l.threads, (cores / 3).max(1));
+        let l = Layout::new(None, 9);
+        assert_eq!(l.workers, cores.min(9));
+        assert!(l.workers * l.threads <= cores.max(l.workers));
+    }
+}

@@ -196,23 +196,24 @@ fn main() -> ExitCode {
         } => {
             let size = if quick { Size::Quick } else { Size::Full };
             let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));
-            // Costs: single-thread run times (s) at each size, which only
-            // decide the starting order (the longest first).
+            // Costs: single-thread run times (s) at each size, measured in
+            // session 10 with the other core busy; they only decide the
+            // starting order (the longest first).
             let cost = |full: f64, quick: f64| if size == Size::Full { full } else { quick };
             let mut runs: Vec<jobs::Job<'_, Vec<verify::Row>>> = Vec::new();
             if want("A") {
-                runs.push(jobs::Job::new("A", cost(110.0, 15.0), move || {
+                runs.push(jobs::Job::new("A", cost(78.0, 13.0), move || {
                     verify::problem_a(size)
                 }));
             }
             if want("B") {
                 let cases: &[(&str, f64, f64)] = match size {
-                    Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737, 20.0)],
+                    Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737, 9.0)],
                     Size::Full => &[
-                        ("rayleigh-taylor-a0.47.ron", 0.4737, 110.0),
-                        ("rayleigh-taylor-a0.29.ron", 0.2857, 135.0),
-                        ("rayleigh-taylor-a0.17.ron", 0.1667, 160.0),
-                        ("rayleigh-taylor-a0.5.ron", 0.5, 305.0),
+                        ("rayleigh-taylor-a0.47.ron", 0.4737, 107.0),
+                        ("rayleigh-taylor-a0.29.ron", 0.2857, 128.0),
+                        ("rayleigh-taylor-a0.17.ron", 0.1667, 159.0),
+                        ("rayleigh-taylor-a0.5.ron", 0.5, 288.0),
                     ],
                 };
                 for &(file, atwood, seconds) in cases {
@@ -224,17 +225,17 @@ fn main() -> ExitCode {
                 }
             }
             if want("C") {
-                runs.push(jobs::Job::new("C", cost(290.0, 40.0), move || {
+                runs.push(jobs::Job::new("C", cost(266.0, 12.0), move || {
                     verify::problem_c(size)
                 }));
             }
             if want("D") {
-                runs.push(jobs::Job::new("D", cost(220.0, 25.0), move || {
+                runs.push(jobs::Job::new("D", cost(128.0, 18.0), move || {
                     verify::problem_d(size)
                 }));
             }
             if want("bed") {
-                runs.push(jobs::Job::new("bed", cost(420.0, 90.0), move || {
+                runs.push(jobs::Job::new("bed", cost(364.0, 73.0), move || {
                     verify::problem_bed(size)
                 }));
             }

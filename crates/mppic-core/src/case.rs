@@ -222,7 +222,10 @@ pub struct TimeConfig {
 #[serde(deny_unknown_fields)]
 #[serde(rename = "Tolerance")]
 pub struct ToleranceConfig {
-    /// Stop when the residual falls below this fraction of the first.
+    /// Stop when the residual falls below this fraction of its scale: for
+    /// the momentum solves max |r| over the momentum scale (the outer
+    /// residual's measure), for the pressure solves ‖r‖ over the right-hand
+    /// side of the step's first pressure correction.
     pub relative: f64,
     /// Or below this absolute value.
     pub absolute: f64,
@@ -247,7 +250,9 @@ pub struct SolverConfig {
     /// Largest number of outer (SIMPLE) iterations per step.
     #[serde(default = "default_outer")]
     pub outer_iterations: usize,
-    /// Outer iterations stop when the velocity change falls below this (m/s).
+    /// Outer iterations stop when the momentum residual after a pressure
+    /// correction, max |r| over the largest momentum term of any face
+    /// (dimensionless), falls below this and the pressure solves converged.
     #[serde(default = "default_outer_tolerance")]
     pub outer_tolerance: f64,
     /// How each outer iteration corrects the velocity (default `Simplec`).
@@ -278,9 +283,15 @@ impl From<VelocityCorrectionConfig> for mppic_fluid::VelocityCorrection {
     }
 }
 
+// The defaults until session 10 were 1e-10 (momentum) and 1e-8 (outer). With
+// 1e-8 and 1e-6, problem B's metrics are the same to four digits, C's, D's
+// and the bed's move in the fourth (the bed's within its seed spread), and
+// B, C, D and the bed run 3-20 % faster with fewer steps at the outer cap
+// (docs/verification.md, "Session 10"). The momentum solves stay 100x
+// tighter than the outer residual, which they must reach.
 fn momentum_defaults() -> ToleranceConfig {
     ToleranceConfig {
-        relative: 1e-10,
+        relative: 1e-8,
         absolute: 1e-14,
         max_iterations: 200,
     }
@@ -296,7 +307,7 @@ fn default_outer() -> usize {
     10
 }
 fn default_outer_tolerance() -> f64 {
-    1e-8
+    1e-6
 }
 
 impl Default for SolverConfig {

@@ -617,8 +617,20 @@ impl CaseFile {
             1e3,
             true,
             false,
-            "m/s",
+            "(dimensionless)",
         )?;
+        // The outer residual is the momentum solves' own measure: each
+        // solve stops at its tolerance, so the outer iterations cannot get
+        // below it and every step would run to the cap.
+        if s.momentum.relative >= s.outer_tolerance {
+            return Err(Problem {
+                path: vec![key("solver"), key("momentum")],
+                message: format!(
+                    "relative tolerance {:e} must be below solver.outer_tolerance ({:e}): the outer residual is measured as the momentum solves' and cannot fall below what each solve leaves",
+                    s.momentum.relative, s.outer_tolerance
+                ),
+            });
+        }
         in_range(
             vec![key("output"), key("interval")],
             self.output.interval,

@@ -191,6 +191,25 @@ fn close_pack_outside_zero_one() {
 }
 
 #[test]
+fn momentum_tolerance_must_be_below_the_outer_tolerance() {
+    // The outer residual is the momentum solves' measure: a momentum
+    // tolerance at or above it would leave every step at the outer cap.
+    let text = edit(
+        "    time: Time(",
+        "    solver: Solver(momentum: Tolerance(relative: 1.0e-6, absolute: 1.0e-14, max_iterations: 200)),\n    time: Time(",
+    );
+    rejected(
+        "momentum-tolerance",
+        &text,
+        line_of(&text, "solver:"),
+        &[
+            "field `solver.momentum`",
+            "must be below solver.outer_tolerance",
+        ],
+    );
+}
+
+#[test]
 fn time_step_must_be_positive() {
     for (i, v) in ["0.0", "-0.001"].iter().enumerate() {
         let text = edit("step: 0.001", &format!("step: {v}"));

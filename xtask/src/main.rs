@@ -108,34 +108,7 @@ fn main() -> ExitCode {
         Command::Bench {
             threads,
             vs_openfoam,
-        } => {
-            if let Some(n) = threads {
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
-                    .build_global()
-                    .expect("thread pool");
-            }
-            let c = bench::run("problem C (162,057 parcels)", "gravity-settling.ron", 5, 50);
-            bench::print(&c);
-            if vs_openfoam && !bench::against_openfoam(&c) {
-                return ExitCode::FAILURE;
-            }
-            let b = bench::run(
-                "problem B case 1 (530,000 parcels)",
-                "rayleigh-taylor-a0.47.ron",
-                2,
-                20,
-            );
-            bench::print(&b);
-            if let Some(peak) = bench::peak_memory() {
-                println!(
-                    "\npeak resident memory {:.1} MB ({:.0} B per problem-B parcel if all of it were theirs)",
-                    peak as f64 / 1e6,
-                    peak as f64 / b.parcels
-                );
-            }
-            ExitCode::SUCCESS
-        }
+        } => on_pool(threads, || bench_command(vs_openfoam)),
         Command::Profile {
             case,
             end,
@@ -188,7 +161,7 @@ fn main() -> ExitCode {
             sweep: true, only, ..
         } => {
             let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));
-            sweep::run(&want);
+            on_pool(None, || sweep::run(&want));
             ExitCode::SUCCESS
         }
         Command::Verify {
@@ -261,4 +234,39 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// `f` on a rayon pool of `threads` workers (default: one per core), run
+/// from one of its own threads: each parallel loop of a step then starts on
+/// a worker instead of waking the pool from outside (as `mppic run` does).
+fn on_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .expect("thread pool")
+        .install(f)
+}
+
+/// `cargo xtask bench`, on the calling thread's pool.
+fn bench_command(vs_openfoam: bool) -> ExitCode {
+    let c = bench::run("problem C (162,057 parcels)", "gravity-settling.ron", 5, 50);
+    bench::print(&c);
+    if vs_openfoam && !bench::against_openfoam(&c) {
+        return ExitCode::FAILURE;
+    }
+    let b = bench::run(
+        "problem B case 1 (530,000 parcels)",
+        "rayleigh-taylor-a0.47.ron",
+        2,
+        20,
+    );
+    bench::print(&b);
+    if let Some(peak) = bench::peak_memory() {
+        println!(
+            "\npeak resident memory {:.1} MB ({:.0} B per problem-B parcel if all of it were theirs)",
+            peak as f64 / 1e6,
+            peak as f64 / b.parcels
+        );
+    }
+    ExitCode::SUCCESS
 }

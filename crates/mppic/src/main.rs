@@ -196,149 +196,162 @@ fn main() -> ExitCode {
             end,
             restart,
         } => {
-            let (case_file, text) = match load(&case) {
-                Ok(c) => c,
-                Err(code) => return code,
+            // The whole run goes on the pool's own threads: each parallel
+            // loop of the step then starts on a worker, instead of waking the
+            // pool from this thread and sleeping until it is done (the
+            // kernel's wake-ups were 6 % of a one-thread problem B run).
+            let pool = match threads {
+                Some(0) => None,
+                Some(n) => rayon::ThreadPoolBuilder::new().num_threads(n).build().ok(),
+                None => rayon::ThreadPoolBuilder::new().build().ok(),
             };
-            if let Some(n) = threads {
-                if n == 0
-                    || rayon::ThreadPoolBuilder::new()
-                        .num_threads(n)
-                        .build_global()
-                        .is_err()
-                {
-                    eprintln!(
-                        "error: --threads {n}: cannot start that many threads (give at least 1)"
-                    );
-                    return ExitCode::from(2);
-                }
-            }
-            let end_time = end.unwrap_or(case_file.time.end);
-            if !(end_time.is_finite() && end_time > case_file.time.start) {
+            let Some(pool) = pool else {
                 eprintln!(
-                    "error: --end {end_time} must be after the case's start time {} s",
-                    case_file.time.start
+                    "error: --threads {}: cannot start that many threads (give at least 1)",
+                    threads.unwrap_or(0)
                 );
                 return ExitCode::from(2);
-            }
-            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&case_file.name));
-            let checkpoint_every = case_file.output.checkpoint_every;
-            let mut sim = match mppic_core::Simulation::new(case_file) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {}: {e}", case.display());
-                    return ExitCode::from(2);
-                }
             };
-            if let Some(path) = &restart {
-                if let Err(e) = mppic::checkpoint::restore(&mut sim, &text, path) {
-                    eprintln!("error: --restart {e}");
-                    return ExitCode::from(2);
-                }
+            pool.install(|| run_command(&case, out, end, restart))
+        }
+    }
+}
+
+/// `mppic run`, on the calling thread's rayon pool.
+fn run_command(
+    case: &Path,
+    out: Option<PathBuf>,
+    end: Option<f64>,
+    restart: Option<PathBuf>,
+) -> ExitCode {
+    let (case_file, text) = match load(case) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let end_time = end.unwrap_or(case_file.time.end);
+    if !(end_time.is_finite() && end_time > case_file.time.start) {
+        eprintln!(
+            "error: --end {end_time} must be after the case's start time {} s",
+            case_file.time.start
+        );
+        return ExitCode::from(2);
+    }
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&case_file.name));
+    let checkpoint_every = case_file.output.checkpoint_every;
+    let mut sim = match mppic_core::Simulation::new(case_file) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {}: {e}", case.display());
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(path) = &restart {
+        if let Err(e) = mppic::checkpoint::restore(&mut sim, &text, path) {
+            eprintln!("error: --restart {e}");
+            return ExitCode::from(2);
+        }
+        println!(
+            "continuing from step {} (t = {} s) of {}",
+            sim.step_count(),
+            sim.time(),
+            path.display()
+        );
+    }
+    let checkpoints = out.join("checkpoints");
+    let mut output = match Output::create(&out, &sim, &text) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: output folder {}: {e}", out.display());
+            return ExitCode::from(2);
+        }
+    };
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupted.clone();
+        // SIGINT and SIGTERM: finish the step, close the recording.
+        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    }
+    let mut write_error = None;
+    let mut checkpoint_error = None;
+    let (sim, s, how) = run_case(sim, end_time, true, &interrupted, |sim, d| {
+        if let Err(e) = output.step(sim, d) {
+            write_error = Some(e);
+            return std::ops::ControlFlow::Break(());
+        }
+        if checkpoint_every.is_some_and(|k| sim.step_count() % k as u64 == 0) {
+            if let Err(e) = mppic::checkpoint::write(sim, &text, &checkpoints) {
+                checkpoint_error = Some(e.to_string());
+                return std::ops::ControlFlow::Break(());
+            }
+        }
+        std::ops::ControlFlow::Continue(())
+    });
+    if let Some(e) = checkpoint_error {
+        eprintln!("stopped: cannot write a checkpoint: {e}");
+        return ExitCode::from(1);
+    }
+    // A last checkpoint of the state the run ended in (finished,
+    // interrupted or stopped), so it can always be continued.
+    let last_checkpoint = match mppic::checkpoint::write(&sim, &text, &checkpoints) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            eprintln!("warning: could not write the last checkpoint: {e}");
+            None
+        }
+    };
+    if let Some(e) = write_error {
+        eprintln!("stopped: cannot write the recording: {e}");
+        return ExitCode::from(1);
+    }
+    if !matches!(how, RunEnd::Finished) {
+        // The last frame shows the state the run stopped in.
+        if let Err(e) = output.frame(&sim) {
+            eprintln!("warning: could not write the last frame: {e}");
+        }
+    }
+    let frames = output.frames();
+    let path = match output.finish() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: closing the recording: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    println!(
+        "{} steps in {:.2} s ({:.3e} parcel-steps/s, {:.0} ns per parcel-step); {} parcels; mass imbalance {:.3e} kg; largest θp {:.4}; worst continuity residual {:.3e}; worst volume mismatch {:.2e}; {} unconverged steps",
+        s.steps,
+        s.wall_seconds,
+        s.parcel_steps_per_second,
+        1e9 / s.parcel_steps_per_second.max(1e-300),
+        s.last.parcels,
+        s.mass_imbalance,
+        s.max_volume_fraction,
+        s.worst_continuity,
+        s.worst_volume_mismatch,
+        s.unconverged_steps
+    );
+    println!("recording: {} ({frames} frames)", path.display());
+    match how {
+        RunEnd::Finished => ExitCode::SUCCESS,
+        RunEnd::Interrupted => {
+            println!(
+                "interrupted at t = {:.6} s (step {}); the recording is complete up to there",
+                sim.time(),
+                sim.step_count()
+            );
+            if let Some(p) = &last_checkpoint {
                 println!(
-                    "continuing from step {} (t = {} s) of {}",
-                    sim.step_count(),
-                    sim.time(),
-                    path.display()
+                    "resume with: mppic run {} --out {} --restart {}",
+                    case.display(),
+                    out.display(),
+                    p.display()
                 );
             }
-            let checkpoints = out.join("checkpoints");
-            let mut output = match Output::create(&out, &sim, &text) {
-                Ok(o) => o,
-                Err(e) => {
-                    eprintln!("error: output folder {}: {e}", out.display());
-                    return ExitCode::from(2);
-                }
-            };
-            let interrupted = Arc::new(AtomicBool::new(false));
-            {
-                let flag = interrupted.clone();
-                // SIGINT and SIGTERM: finish the step, close the recording.
-                let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
-            }
-            let mut write_error = None;
-            let mut checkpoint_error = None;
-            let (sim, s, how) = run_case(sim, end_time, true, &interrupted, |sim, d| {
-                if let Err(e) = output.step(sim, d) {
-                    write_error = Some(e);
-                    return std::ops::ControlFlow::Break(());
-                }
-                if checkpoint_every.is_some_and(|k| sim.step_count() % k as u64 == 0) {
-                    if let Err(e) = mppic::checkpoint::write(sim, &text, &checkpoints) {
-                        checkpoint_error = Some(e.to_string());
-                        return std::ops::ControlFlow::Break(());
-                    }
-                }
-                std::ops::ControlFlow::Continue(())
-            });
-            if let Some(e) = checkpoint_error {
-                eprintln!("stopped: cannot write a checkpoint: {e}");
-                return ExitCode::from(1);
-            }
-            // A last checkpoint of the state the run ended in (finished,
-            // interrupted or stopped), so it can always be continued.
-            let last_checkpoint = match mppic::checkpoint::write(&sim, &text, &checkpoints) {
-                Ok(p) => Some(p),
-                Err(e) => {
-                    eprintln!("warning: could not write the last checkpoint: {e}");
-                    None
-                }
-            };
-            if let Some(e) = write_error {
-                eprintln!("stopped: cannot write the recording: {e}");
-                return ExitCode::from(1);
-            }
-            if !matches!(how, RunEnd::Finished) {
-                // The last frame shows the state the run stopped in.
-                if let Err(e) = output.frame(&sim) {
-                    eprintln!("warning: could not write the last frame: {e}");
-                }
-            }
-            let frames = output.frames();
-            let path = match output.finish() {
-                Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: closing the recording: {e}");
-                    return ExitCode::from(1);
-                }
-            };
-            println!(
-                "{} steps in {:.2} s ({:.3e} parcel-steps/s, {:.0} ns per parcel-step); {} parcels; mass imbalance {:.3e} kg; largest θp {:.4}; worst continuity residual {:.3e}; worst volume mismatch {:.2e}; {} unconverged steps",
-                s.steps,
-                s.wall_seconds,
-                s.parcel_steps_per_second,
-                1e9 / s.parcel_steps_per_second.max(1e-300),
-                s.last.parcels,
-                s.mass_imbalance,
-                s.max_volume_fraction,
-                s.worst_continuity,
-                s.worst_volume_mismatch,
-                s.unconverged_steps
-            );
-            println!("recording: {} ({frames} frames)", path.display());
-            match how {
-                RunEnd::Finished => ExitCode::SUCCESS,
-                RunEnd::Interrupted => {
-                    println!(
-                        "interrupted at t = {:.6} s (step {}); the recording is complete up to there",
-                        sim.time(),
-                        sim.step_count()
-                    );
-                    if let Some(p) = &last_checkpoint {
-                        println!(
-                            "resume with: mppic run {} --out {} --restart {}",
-                            case.display(),
-                            out.display(),
-                            p.display()
-                        );
-                    }
-                    ExitCode::from(130)
-                }
-                RunEnd::Failed(e) => {
-                    eprintln!("stopped: {e}");
-                    ExitCode::from(1)
-                }
-            }
+            ExitCode::from(130)
+        }
+        RunEnd::Failed(e) => {
+            eprintln!("stopped: {e}");
+            ExitCode::from(1)
         }
     }
 }

@@ -54,15 +54,31 @@ impl Layout {
     }
 }
 
+/// A job that panicked: its name and the panic's message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panicked {
+    /// The job's name.
+    pub name: String,
+    /// What it panicked with.
+    pub message: String,
+}
+
 /// Run `jobs` as `layout` says and return their results in the order given.
-/// Progress goes to stderr: a line when each job starts and when it ends.
-pub fn run_all<T: Send>(label: &str, jobs: Vec<Job<'_, T>>, layout: Layout) -> Vec<T> {
+/// Progress goes to stderr: a line when each job starts and when it ends. A
+/// job that panics is reported as [`Panicked`] (its message was printed when
+/// it happened) and the others go on.
+pub fn run_all<T: Send>(
+    label: &str,
+    jobs: Vec<Job<'_, T>>,
+    layout: Layout,
+) -> Vec<Result<T, Panicked>> {
     let total = jobs.len();
     let mut order: Vec<usize> = (0..total).collect();
     order.sort_by(|&a, &b| jobs[b].cost.total_cmp(&jobs[a].cost));
     let slots: Vec<Mutex<Option<Job<'_, T>>>> =
         jobs.into_iter().map(|j| Mutex::new(Some(j))).collect();
-    let results: Vec<Mutex<Option<T>>> = (0..total).map(|_| Mutex::new(None)).collect();
+    let results: Vec<Mutex<Option<Result<T, Panicked>>>> =
+        (0..total).map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let started = Instant::now();
@@ -95,11 +111,19 @@ pub fn run_all<T: Send>(label: &str, jobs: Vec<Job<'_, T>>, layout: Layout) -> V
                         started.elapsed().as_secs_f64()
                     );
                     let t = Instant::now();
-                    let out = pool.install(job.run);
+                    let run = job.run;
+                    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        pool.install(run)
+                    }))
+                    .map_err(|payload| Panicked {
+                        name: job.name.clone(),
+                        message: panic_message(payload.as_ref()),
+                    });
                     let finished = done.fetch_add(1, Ordering::SeqCst) + 1;
                     eprintln!(
-                        "{label}: [{finished}/{total}] {} done in {:.1} s ({:.0} s in)",
+                        "{label}: [{finished}/{total}] {} {} in {:.1} s ({:.0} s in)",
                         job.name,
+                        if out.is_ok() { "done" } else { "PANICKED" },
                         t.elapsed().as_secs_f64(),
                         started.elapsed().as_secs_f64()
                     );
@@ -112,6 +136,16 @@ pub fn run_all<T: Send>(label: &str, jobs: Vec<Job<'_, T>>, layout: Layout) -> V
         .into_iter()
         .map(|r| r.into_inner().expect("result slot").expect("every job ran"))
         .collect()
+}
+
+/// The text of a panic's payload (`panic!` with a message gives a `String`
+/// or a `&str`).
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 #[cfg(test)]
@@ -131,13 +165,45 @@ mod tests {
             workers: 3,
             threads: 2,
         };
-        let out = run_all("test", jobs, layout);
+        let out: Vec<_> = run_all("test", jobs, layout)
+            .into_iter()
+            .map(|r| r.expect("no job panics"))
+            .collect();
         assert_eq!(
             out.iter().map(|r| r.0).collect::<Vec<_>>(),
             (0..7).collect::<Vec<_>>()
         );
         // Each job ran inside its worker's pool.
         assert!(out.iter().all(|r| r.1 == 2), "{out:?}");
+    }
+
+    #[test]
+    fn a_panicking_job_is_reported_by_name_and_the_others_finish() {
+        let jobs: Vec<Job<'_, usize>> = (0..4)
+            .map(|k| {
+                Job::new(format!("job {k}"), 1.0, move || {
+                    if k == 1 {
+                        panic!("case {k} would not load");
+                    }
+                    k * 10
+                })
+            })
+            .collect();
+        let layout = Layout {
+            workers: 2,
+            threads: 1,
+        };
+        let out = run_all("test", jobs, layout);
+        assert_eq!(out[0], Ok(0));
+        assert_eq!(
+            out[1],
+            Err(Panicked {
+                name: "job 1".into(),
+                message: "case 1 would not load".into()
+            })
+        );
+        assert_eq!(out[2], Ok(20));
+        assert_eq!(out[3], Ok(30));
     }
 
     #[test]

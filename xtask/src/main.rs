@@ -98,8 +98,16 @@ fn main() -> ExitCode {
                 })
                 .collect();
             let layout = jobs::Layout::new(jobs, runs.len());
-            let outcomes = jobs::run_all("stress", runs, layout);
-            if stress::report(&outcomes) {
+            let mut panicked = Vec::new();
+            let outcomes: Vec<_> = jobs::run_all("stress", runs, layout)
+                .into_iter()
+                .filter_map(|r| r.map_err(|p| panicked.push(p)).ok())
+                .collect();
+            let passed = stress::report(&outcomes);
+            for p in &panicked {
+                println!("{}: the run panicked: {}", p.name, p.message);
+            }
+            if passed && panicked.is_empty() {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::FAILURE
@@ -216,7 +224,7 @@ fn main() -> ExitCode {
             let started = std::time::Instant::now();
             let rows: Vec<verify::Row> = jobs::run_all("verify", runs, layout)
                 .into_iter()
-                .flatten()
+                .flat_map(|r| r.unwrap_or_else(|p| vec![verify::Row::panicked(&p)]))
                 .collect();
             let passed = verify::report(&rows, size);
             println!(

@@ -124,6 +124,19 @@ fn row(
 }
 
 impl Row {
+    /// The one row of a problem whose run panicked: a failure, with the
+    /// panic's message.
+    pub fn panicked(p: &crate::jobs::Panicked) -> Self {
+        row(
+            &p.name,
+            "the run finishes",
+            format!("panicked: {}", p.message),
+            "finishes",
+            0.0,
+            false,
+        )
+    }
+
     /// This row with its error against the reference.
     fn with_error(mut self, error: f64) -> Self {
         self.error = Some(error);

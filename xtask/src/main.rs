@@ -178,54 +178,68 @@ fn main() -> ExitCode {
             let size = if quick { Size::Quick } else { Size::Full };
             let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));
             // Costs: single-thread run times (s) at each size, measured in
-            // session 10 with the other core busy; they only decide the
-            // starting order (the longest first).
+            // session 10 with the other core busy (the bed's split between
+            // its runs estimated); they only decide the starting order (the
+            // longest first).
             let cost = |full: f64, quick: f64| if size == Size::Full { full } else { quick };
-            let mut runs: Vec<jobs::Job<'_, Vec<verify::Row>>> = Vec::new();
+            let mut runs: Vec<jobs::Job<'_, Part>> = Vec::new();
             if want("A") {
-                runs.push(jobs::Job::new("A", cost(78.0, 13.0), move || {
-                    verify::problem_a(size)
+                runs.push(jobs::Job::new("A", cost(73.0, 13.0), move || {
+                    Part::Rows(verify::problem_a(size))
                 }));
             }
             if want("B") {
                 let cases: &[(&str, f64, f64)] = match size {
-                    Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737, 9.0)],
+                    Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737, 8.0)],
                     Size::Full => &[
-                        ("rayleigh-taylor-a0.47.ron", 0.4737, 107.0),
-                        ("rayleigh-taylor-a0.29.ron", 0.2857, 128.0),
-                        ("rayleigh-taylor-a0.17.ron", 0.1667, 159.0),
-                        ("rayleigh-taylor-a0.5.ron", 0.5, 288.0),
+                        ("rayleigh-taylor-a0.47.ron", 0.4737, 91.0),
+                        ("rayleigh-taylor-a0.29.ron", 0.2857, 110.0),
+                        ("rayleigh-taylor-a0.17.ron", 0.1667, 138.0),
+                        ("rayleigh-taylor-a0.5.ron", 0.5, 230.0),
                     ],
                 };
                 for &(file, atwood, seconds) in cases {
                     runs.push(jobs::Job::new(
                         format!("B (A = {atwood})"),
                         seconds,
-                        move || verify::problem_b(file, atwood, size),
+                        move || Part::Rows(verify::problem_b(file, atwood, size)),
                     ));
                 }
             }
             if want("C") {
-                runs.push(jobs::Job::new("C", cost(266.0, 12.0), move || {
-                    verify::problem_c(size)
+                runs.push(jobs::Job::new("C", cost(250.0, 10.0), move || {
+                    Part::Rows(verify::problem_c(size))
                 }));
             }
             if want("D") {
-                runs.push(jobs::Job::new("D", cost(128.0, 18.0), move || {
-                    verify::problem_d(size)
+                runs.push(jobs::Job::new("D", cost(95.0, 15.0), move || {
+                    Part::Rows(verify::problem_d(size))
                 }));
             }
             if want("bed") {
-                runs.push(jobs::Job::new("bed", cost(364.0, 73.0), move || {
-                    verify::problem_bed(size)
-                }));
+                // Its still and bubbling runs side by side, checked together.
+                let [still, bubbling] = verify::BED_VELOCITIES;
+                for (u, seconds) in [(still, cost(115.0, 15.0)), (bubbling, cost(205.0, 52.0))] {
+                    runs.push(jobs::Job::new(format!("bed {u:.2}"), seconds, move || {
+                        Part::Bed(Box::new(verify::run_bed(u, size)))
+                    }));
+                }
             }
             let layout = jobs::Layout::new(jobs, runs.len());
             let started = std::time::Instant::now();
-            let rows: Vec<verify::Row> = jobs::run_all("verify", runs, layout)
-                .into_iter()
-                .flat_map(|r| r.unwrap_or_else(|p| vec![verify::Row::panicked(&p)]))
-                .collect();
+            let mut rows: Vec<verify::Row> = Vec::new();
+            let mut beds = Vec::new();
+            for result in jobs::run_all("verify", runs, layout) {
+                match result {
+                    Ok(Part::Rows(r)) => rows.extend(r),
+                    Ok(Part::Bed(run)) => beds.push(*run),
+                    Err(p) => rows.push(verify::Row::panicked(&p)),
+                }
+            }
+            // Both bed runs, in BED_VELOCITIES order (none if one panicked).
+            if let Ok([still, bubbling]) = <[verify::BedRun; 2]>::try_from(beds) {
+                rows.extend(verify::bed_rows(still, bubbling, size));
+            }
             let passed = verify::report(&rows, size);
             println!(
                 "wall time {:.0} s: {} run{} at a time on {} thread{} each (each row's run time is its own run's)",
@@ -277,4 +291,13 @@ fn bench_command(vs_openfoam: bool) -> ExitCode {
         );
     }
     ExitCode::SUCCESS
+}
+
+/// What one verify job gives: a problem's rows, or one run of the fluidized
+/// bed, whose two runs are checked together once both are done.
+enum Part {
+    /// A problem's rows.
+    Rows(Vec<verify::Row>),
+    /// One fluidized-bed run (boxed: it holds the simulation).
+    Bed(Box<verify::BedRun>),
 }

@@ -890,7 +890,7 @@ pub fn report(rows: &[Row], size: Size) -> bool {
 }
 
 /// One fluidized-bed run's time series and averages (issue 9).
-struct BedRun {
+pub struct BedRun {
     /// (t, Δp − ρf g z_plane) (s, Pa): the pressure drop that carries the bed.
     pressure_drop: Vec<(f64, f64)>,
     /// Time-averaged pressure drop over the window (Pa).
@@ -921,7 +921,10 @@ struct BedRun {
 /// The plane above the bed where the fluidized bed's pressure drop is read (m).
 const BED_PLANE: f64 = 0.40;
 
-fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
+/// One run of the fluidized bed at inlet superficial velocity
+/// `superficial_velocity` (m/s); [`bed_rows`] checks a still and a bubbling
+/// run together.
+pub fn run_bed(superficial_velocity: f64, size: Size) -> BedRun {
     let mut case = load("fluidized-bed.ron");
     for p in &mut case.boundaries {
         if let BoundaryKind::VelocityInlet {
@@ -1057,9 +1060,14 @@ fn fixed_bed_drop(sim: &Simulation, superficial_velocity: f64, theta_p: f64, hei
     height * theta_p * rho_p * d * u_f / theta_f
 }
 
-/// The fluidized bed of issue 9 at U = 0.10 m/s (packed, still) and
-/// U = 0.60 m/s (bubbling).
-pub fn problem_bed(size: Size) -> Vec<Row> {
+/// The inlet velocities of the fluidized bed's two runs (m/s): packed and
+/// still, and bubbling.
+pub const BED_VELOCITIES: [f64; 2] = [0.10, 0.60];
+
+/// The checks of the fluidized bed of issue 9 at U = 0.10 m/s (packed,
+/// still) and U = 0.60 m/s (bubbling), from its two runs ([`run_bed`] at
+/// [`BED_VELOCITIES`]), which `cargo xtask verify` runs side by side.
+pub fn bed_rows(still: BedRun, bubbling: BedRun, size: Size) -> Vec<Row> {
     let quick = size == Size::Quick;
     let label = |u: f64| {
         if quick {
@@ -1069,8 +1077,6 @@ pub fn problem_bed(size: Size) -> Vec<Row> {
         }
     };
     let mut rows = Vec::new();
-    let still = run_bed(0.10, size);
-    let bubbling = run_bed(0.60, size);
     plots::lines(
         &out_dir().join(if quick {
             "bed-quick-pressure-drop.png"

@@ -621,7 +621,7 @@ impl CaseFile {
         )?;
         // The outer residual is the momentum solves' own measure: each
         // solve stops at its tolerance, so the outer iterations cannot get
-        // below it and every step would run to the cap.
+        // below it: 19 of B1's first 20 steps ran to the cap (session 10).
         if s.momentum.relative >= s.outer_tolerance {
             return Err(Problem {
                 path: vec![key("solver"), key("momentum")],

@@ -193,7 +193,7 @@ fn close_pack_outside_zero_one() {
 #[test]
 fn momentum_tolerance_must_be_below_the_outer_tolerance() {
     // The outer residual is the momentum solves' measure: a momentum
-    // tolerance at or above it would leave every step at the outer cap.
+    // tolerance at or above it leaves nearly every step at the outer cap.
     let text = edit(
         "    time: Time(",
         "    solver: Solver(momentum: Tolerance(relative: 1.0e-6, absolute: 1.0e-14, max_iterations: 200)),\n    time: Time(",

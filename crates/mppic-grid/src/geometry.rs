@@ -82,10 +82,41 @@ pub enum GridError {
 /// Cell `(i, j, k)` spans `origin + [i, i+1)·dx` etc. Cell centres are at
 /// `origin + (i + ½)·dx`; x-faces at `origin + i·dx`, `i = 0..=nx`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GridParts", into = "GridParts")]
 pub struct Grid {
     cells: [usize; 3],
     spacing: [f64; 3],
     origin: [f64; 3],
+    /// 1/spacing (1/m), so that locating a position multiplies instead of
+    /// dividing; derived, never serialised.
+    inverse_spacing: [f64; 3],
+}
+
+/// What a [`Grid`] is serialised as; deserialising goes through
+/// [`Grid::new`], so a stored grid is validated like a built one.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GridParts {
+    cells: [usize; 3],
+    spacing: [f64; 3],
+    origin: [f64; 3],
+}
+
+impl TryFrom<GridParts> for Grid {
+    type Error = GridError;
+    fn try_from(p: GridParts) -> Result<Self, GridError> {
+        Grid::new(p.cells, p.spacing, p.origin)
+    }
+}
+
+impl From<Grid> for GridParts {
+    fn from(g: Grid) -> Self {
+        GridParts {
+            cells: g.cells,
+            spacing: g.spacing,
+            origin: g.origin,
+        }
+    }
 }
 
 impl Grid {
@@ -127,6 +158,7 @@ impl Grid {
             cells,
             spacing,
             origin,
+            inverse_spacing: spacing.map(|h| 1.0 / h),
         })
     }
 
@@ -174,6 +206,13 @@ impl Grid {
     #[inline]
     pub fn spacing(&self) -> [f64; 3] {
         self.spacing
+    }
+
+    /// 1/spacing per axis (1/m), the factor that takes a distance to cell
+    /// units (the same value the interpolation's axis maps hold).
+    #[inline]
+    pub fn inverse_spacing(&self) -> [f64; 3] {
+        self.inverse_spacing
     }
 
     /// Cell size along one axis (m).

@@ -44,3 +44,22 @@ fn neighbours_stop_at_the_box() {
     assert_eq!(g.neighbour([2, 0, 0], Axis::Y, false), None);
     assert_eq!(g.neighbour([0, 3, 4], Axis::Z, true), None);
 }
+
+/// A grid written out and read back is the same grid, with the derived
+/// 1/spacing rebuilt; a stored grid with a bad spacing is refused on
+/// reading, as `Grid::new` refuses it.
+#[test]
+fn serialised_grid_round_trips_and_is_validated_on_reading() {
+    let grid = Grid::from_extent([15, 15, 40], [0.138, 0.138, 0.30], [0.0, 0.0, -0.1]).unwrap();
+    let text = ron::to_string(&grid).unwrap();
+    assert!(
+        !text.contains("inverse"),
+        "derived data is not stored: {text}"
+    );
+    let back: Grid = ron::from_str(&text).unwrap();
+    assert_eq!(back, grid);
+    assert_eq!(back.inverse_spacing(), grid.spacing().map(|h| 1.0 / h));
+    let bad = "(cells: (2, 2, 2), spacing: (0.1, -0.1, 0.1), origin: (0.0, 0.0, 0.0))";
+    let err = ron::from_str::<Grid>(bad).unwrap_err().to_string();
+    assert!(err.contains("cell size along y"), "{err}");
+}

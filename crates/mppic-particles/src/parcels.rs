@@ -330,16 +330,20 @@ impl Parcels {
 #[inline]
 pub fn cell_index_of(grid: &Grid, p: DVec3) -> usize {
     let o = grid.origin();
-    let h = grid.spacing();
+    let inverse_h = grid.inverse_spacing();
     let n = grid.cells();
     let pa = p.to_array();
     let mut ijk = [0usize; 3];
     for a in 0..3 {
-        // Truncation is floor once negatives are clamped to 0 (and avoids a
-        // libm `floor` call on baseline x86-64); `as usize` saturates, and
-        // NaN gives 0.
-        let s = (pa[a] - o[a]) / h[a];
-        ijk[a] = (s.max(0.0) as usize).min(n[a] - 1);
+        // The interpolation's own arithmetic (`mppic_interp::AxisMap`),
+        // so that the sort's cell of a parcel is always its stencil's cell,
+        // even on a face: cell units by multiplying with 1/h, `max` first so
+        // that NaN gives 0, truncated (floor, once negatives are clamped,
+        // without a libm call on baseline x86-64; `as usize` saturates),
+        // the upper boundary given to the last cell. The interpolation also
+        // clamps to n before truncating, which changes no cell.
+        let s = ((pa[a] - o[a]) * inverse_h[a]).max(0.0);
+        ijk[a] = (s as usize).min(n[a] - 1);
     }
     grid.cell_index(ijk[0], ijk[1], ijk[2])
 }

@@ -31,9 +31,9 @@ use std::time::Instant;
 
 use glam::DVec3;
 use mppic_fluid::{
-    Coupling, FaceCoupling, FluidSettings, FluidSolver, FluidState, PressureSolver, SolverControl,
+    FluidSettings, FluidSolver, FluidState, PackedCoupling, PressureSolver, SolverControl,
 };
-use mppic_grid::{Axis, BoundaryLayout, CellField, FaceFields, Grid, Location};
+use mppic_grid::{Axis, BoundaryLayout, CellField, FaceFields, Grid};
 use mppic_interp::coloured::Target;
 use mppic_interp::{
     gather, gather_many, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet,
@@ -310,11 +310,9 @@ pub struct Simulation {
     layer_offsets: Vec<usize>,
     fluid: FluidSolver,
     fluid_state: FluidState,
-    coupling: Coupling,
-    /// Interleaved hat sums per face set (scratch of `map_coupling`).
-    hat_sums: [Vec<f64>; 3],
-    /// Interleaved flux sums per face set (scratch of `map_coupling`).
-    flux_sums: [Vec<f64>; 3],
+    /// The face-node sums, accumulated node by node by `map_coupling` and
+    /// read in place by the fluid.
+    coupling: PackedCoupling,
     theta_p: CellField,
     /// θp at the start of the last step, for [`Simulation::volume_mismatch`].
     theta_before: Vec<f64>,
@@ -466,9 +464,7 @@ impl Simulation {
             time: case.time.start,
             gravity: DVec3::from_array(case.gravity),
             fluid_state: FluidState::at_rest(&grid),
-            coupling: Coupling::zeros(&grid),
-            hat_sums: Default::default(),
-            flux_sums: Default::default(),
+            coupling: PackedCoupling::zeros(&grid),
             theta_p: CellField::zeros(&grid),
             theta_before: vec![0.0; grid.cell_count()],
             stepped: false,
@@ -781,16 +777,8 @@ impl Simulation {
         let parcels = &self.parcels;
         let species = &self.species;
         let drag = &self.drag;
-        for axis in Axis::ALL {
-            let nodes: usize = interp.dims(OperatorSet::Face(axis)).iter().product();
-            let a = axis.index();
-            self.hat_sums[a].clear();
-            self.hat_sums[a].resize(HAT_SUMS * nodes, 0.0);
-            self.flux_sums[a].clear();
-            self.flux_sums[a].resize(FLUX_SUMS * nodes, 0.0);
-        }
-        let [hx, hy, hz] = &mut self.hat_sums;
-        let [fx, fy, fz] = &mut self.flux_sums;
+        self.coupling.clear();
+        let ([hx, hy, hz], [fx, fy, fz]) = self.coupling.rows_mut();
         let set = |a: Axis| OperatorSet::Face(a);
         let targets = [
             Target::interleaved(hx, interp, set(Axis::X), HAT_SUMS),
@@ -840,10 +828,6 @@ impl Simulation {
                 }
             }
         });
-        let Coupling { x, y, z } = &mut self.coupling;
-        deinterleave(x, &self.hat_sums[0], &self.flux_sums[0]);
-        deinterleave(y, &self.hat_sums[1], &self.flux_sums[1]);
-        deinterleave(z, &self.hat_sums[2], &self.flux_sums[2]);
     }
 
     /// The local mass-averaged old-time parcel velocity on the face nodes,
@@ -1216,7 +1200,7 @@ impl Simulation {
         lap(&mut stages.map_coupling);
         let report = self
             .fluid
-            .step(
+            .step_packed(
                 &mut self.fluid_state,
                 &self.coupling,
                 self.gravity.to_array(),
@@ -1462,30 +1446,6 @@ pub fn gather_faces(
 }
 
 /// Hat sums per face node: B, G, Σ, P (docs/interfaces.md).
-const HAT_SUMS: usize = 4;
+const HAT_SUMS: usize = PackedCoupling::HAT;
 /// Flux sums per face node: drag, pressure and explicit responses.
-const FLUX_SUMS: usize = 3;
-
-/// Copy interleaved face-node sums into the fluid's per-quantity fields.
-fn deinterleave<L: Location>(c: &mut FaceCoupling<L>, hat: &[f64], flux: &[f64]) {
-    let FaceCoupling {
-        drag,
-        pressure_volume,
-        source,
-        particle_volume,
-        flux_drag,
-        flux_pressure,
-        flux_explicit,
-    } = c;
-    for (n, h) in hat.chunks_exact(HAT_SUMS).enumerate() {
-        drag[n] = h[0];
-        pressure_volume[n] = h[1];
-        source[n] = h[2];
-        particle_volume[n] = h[3];
-    }
-    for (n, f) in flux.chunks_exact(FLUX_SUMS).enumerate() {
-        flux_drag[n] = f[0];
-        flux_pressure[n] = f[1];
-        flux_explicit[n] = f[2];
-    }
-}
+const FLUX_SUMS: usize = PackedCoupling::FLUX;

@@ -28,10 +28,14 @@
 // Index loops over several parallel node arrays read best with indices.
 #![allow(clippy::needless_range_loop)]
 
+mod coupling;
 pub mod pressure;
 mod solver;
 
-use mppic_grid::{CellField, FaceFields, Field, Grid, Location, XFace, YFace, ZFace};
+use mppic_grid::{CellField, FaceFields, Grid};
+
+pub(crate) use coupling::CouplingView;
+pub use coupling::{Coupling, FaceCoupling, PackedCoupling};
 
 pub use pressure::{Multigrid, PressureSystem, SolveOutcome, Stencil};
 pub use solver::FluidSolver;
@@ -133,143 +137,6 @@ impl Default for FluidSettings {
             min_fluid_fraction: 1e-3,
             velocity_correction: VelocityCorrection::Simplec,
         }
-    }
-}
-
-/// The face-node sums of one face set from the particles (integrated over
-/// the node's control volume, see `docs/interfaces.md`). All zero = no
-/// particles.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FaceCoupling<L: Location> {
-    /// B = Σ S n m D/(1+DΔt) (kg/s): implicit drag, on the diagonal (Eq. 50).
-    pub drag: Field<L>,
-    /// G = Σ S n V/(1+DΔt) (m³): the part of the particle volume whose
-    /// pressure force the fluid does not feel (Eq. 48, fourth term).
-    pub pressure_volume: Field<L>,
-    /// Σ = Σ S n m D (u + Δt g)/(1+DΔt) (N): explicit source (Eq. 48).
-    pub source: Field<L>,
-    /// P = Σ S n V (m³): particle volume in the control volume.
-    pub particle_volume: Field<L>,
-    /// Σ W n V DΔt/(1+DΔt) (m³): particle flux response to u_f.
-    pub flux_drag: Field<L>,
-    /// Σ W n V Δt/(ρp(1+DΔt)) (m⁶ s/kg): particle flux response to ∇p.
-    pub flux_pressure: Field<L>,
-    /// Σ W n V (u + Δt g)/(1+DΔt) (m⁴/s): explicit particle flux.
-    pub flux_explicit: Field<L>,
-}
-
-impl<L: Location> FaceCoupling<L> {
-    /// All sums zero (no particles).
-    pub fn zeros(grid: &Grid) -> Self {
-        Self {
-            drag: Field::zeros(grid),
-            pressure_volume: Field::zeros(grid),
-            source: Field::zeros(grid),
-            particle_volume: Field::zeros(grid),
-            flux_drag: Field::zeros(grid),
-            flux_pressure: Field::zeros(grid),
-            flux_explicit: Field::zeros(grid),
-        }
-    }
-
-    /// Set every sum to zero (keeps the allocations).
-    pub fn clear(&mut self) {
-        for f in [
-            &mut self.drag,
-            &mut self.pressure_volume,
-            &mut self.source,
-            &mut self.particle_volume,
-            &mut self.flux_drag,
-            &mut self.flux_pressure,
-            &mut self.flux_explicit,
-        ] {
-            f.fill(0.0);
-        }
-    }
-
-    pub(crate) fn view(&self) -> CouplingView<'_> {
-        CouplingView {
-            dims: self.drag.dims(),
-            drag: self.drag.as_slice(),
-            pressure_volume: self.pressure_volume.as_slice(),
-            source: self.source.as_slice(),
-            particle_volume: self.particle_volume.as_slice(),
-            flux_drag: self.flux_drag.as_slice(),
-            flux_pressure: self.flux_pressure.as_slice(),
-            flux_explicit: self.flux_explicit.as_slice(),
-        }
-    }
-
-    pub(crate) fn check(&self, name: &'static str, dims: [usize; 3]) -> Result<(), FluidError> {
-        let fields: [(&'static str, &Field<L>); 7] = [
-            ("drag", &self.drag),
-            ("pressure_volume", &self.pressure_volume),
-            ("source", &self.source),
-            ("particle_volume", &self.particle_volume),
-            ("flux_drag", &self.flux_drag),
-            ("flux_pressure", &self.flux_pressure),
-            ("flux_explicit", &self.flux_explicit),
-        ];
-        for (field, f) in fields {
-            if f.dims() != dims {
-                return Err(FluidError::Shape {
-                    what: name,
-                    expected: dims,
-                    got: f.dims(),
-                });
-            }
-            if let Some(at) = f.first_non_finite() {
-                return Err(FluidError::NonFinite {
-                    what: name,
-                    field,
-                    at,
-                });
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Slices of one face set's sums.
-#[derive(Clone, Copy)]
-pub(crate) struct CouplingView<'a> {
-    #[allow(dead_code)]
-    pub dims: [usize; 3],
-    pub drag: &'a [f64],
-    pub pressure_volume: &'a [f64],
-    pub source: &'a [f64],
-    pub particle_volume: &'a [f64],
-    pub flux_drag: &'a [f64],
-    pub flux_pressure: &'a [f64],
-    pub flux_explicit: &'a [f64],
-}
-
-/// The particle sums of all three face sets.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Coupling {
-    /// x-face sums.
-    pub x: FaceCoupling<XFace>,
-    /// y-face sums.
-    pub y: FaceCoupling<YFace>,
-    /// z-face sums.
-    pub z: FaceCoupling<ZFace>,
-}
-
-impl Coupling {
-    /// No particles.
-    pub fn zeros(grid: &Grid) -> Self {
-        Self {
-            x: FaceCoupling::zeros(grid),
-            y: FaceCoupling::zeros(grid),
-            z: FaceCoupling::zeros(grid),
-        }
-    }
-
-    /// Set every sum to zero.
-    pub fn clear(&mut self) {
-        self.x.clear();
-        self.y.clear();
-        self.z.clear();
     }
 }
 

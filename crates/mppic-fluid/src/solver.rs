@@ -8,8 +8,8 @@ use crate::pressure::{
     chunked_max, dot, for_chunks_mut, for_chunks_mut2, PressureSystem, SolveOutcome,
 };
 use crate::{
-    Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, StepReport,
-    VelocityCorrection,
+    Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, PackedCoupling,
+    StepReport, VelocityCorrection,
 };
 
 /// What a face node is.
@@ -292,14 +292,16 @@ impl FaceSet {
         let mut clamped = 0;
         for idx in 0..self.len() {
             let om = self.omega[idx];
-            let mut th = 1.0 - cv.particle_volume[idx] / om;
+            let mut th = 1.0 - cv.particle_volume.at(idx) / om;
             if th < min_theta {
                 th = min_theta;
                 clamped += 1;
             }
             th = th.min(1.0);
             self.theta[idx] = th;
-            self.c[idx] = (om - cv.pressure_volume[idx]).max(min_theta * om).min(om);
+            self.c[idx] = (om - cv.pressure_volume.at(idx))
+                .max(min_theta * om)
+                .min(om);
             if self.kind[idx] == NodeKind::Fixed {
                 let f = self.open[idx];
                 u[idx] = if f > 0.0 {
@@ -502,6 +504,40 @@ impl FluidSolver {
         gravity: [f64; 3],
         dt: f64,
     ) -> Result<StepReport, FluidError> {
+        self.check_inputs(state, gravity, dt)?;
+        coupling.x.check("coupling.x", self.sets[0].dims)?;
+        coupling.y.check("coupling.y", self.sets[1].dims)?;
+        coupling.z.check("coupling.z", self.sets[2].dims)?;
+        let views = [coupling.x.view(), coupling.y.view(), coupling.z.view()];
+        self.step_with(state, views, gravity, dt)
+    }
+
+    /// [`FluidSolver::step`] with the sums in the node-by-node layout of
+    /// [`PackedCoupling`], read in place; the same bits as `step` given
+    /// the same sums.
+    pub fn step_packed(
+        &mut self,
+        state: &mut FluidState,
+        coupling: &PackedCoupling,
+        gravity: [f64; 3],
+        dt: f64,
+    ) -> Result<StepReport, FluidError> {
+        self.check_inputs(state, gravity, dt)?;
+        const NAMES: [&str; 3] = ["coupling.x", "coupling.y", "coupling.z"];
+        for (a, name) in NAMES.into_iter().enumerate() {
+            coupling.check(a, name, self.sets[a].dims)?;
+        }
+        let views = [coupling.view(0), coupling.view(1), coupling.view(2)];
+        self.step_with(state, views, gravity, dt)
+    }
+
+    /// The time step, gravity and state, checked before the sums.
+    fn check_inputs(
+        &self,
+        state: &FluidState,
+        gravity: [f64; 3],
+        dt: f64,
+    ) -> Result<(), FluidError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(FluidError::BadParameter {
                 what: "time step",
@@ -516,11 +552,17 @@ impl FluidSolver {
                 value: *g,
             });
         }
-        self.check_state(state)?;
-        coupling.x.check("coupling.x", self.sets[0].dims)?;
-        coupling.y.check("coupling.y", self.sets[1].dims)?;
-        coupling.z.check("coupling.z", self.sets[2].dims)?;
-        let views = [coupling.x.view(), coupling.y.view(), coupling.z.view()];
+        self.check_state(state)
+    }
+
+    /// The step of [`FluidSolver::step`] on checked inputs.
+    fn step_with(
+        &mut self,
+        state: &mut FluidState,
+        views: [CouplingView<'_>; 3],
+        gravity: [f64; 3],
+        dt: f64,
+    ) -> Result<StepReport, FluidError> {
         let rho = self.props.density;
         let min_theta = self.settings.min_fluid_fraction;
 
@@ -793,9 +835,9 @@ impl FluidSolver {
                     NodeKind::Fixed => continue,
                     NodeKind::Interior | NodeKind::Pressure => {
                         let k = (set.area * set.open[idx] * set.theta[idx]
-                            + cv.flux_drag[idx] * inv_h)
+                            + cv.flux_drag.at(idx) * inv_h)
                             * set.d[idx]
-                            + cv.flux_pressure[idx] * inv_h;
+                            + cv.flux_pressure.at(idx) * inv_h;
                         k * inv_h
                     }
                 };
@@ -945,7 +987,8 @@ impl FaceSet {
     /// (m³/s): (q + δ u − e ∇p)/h with the sums of the coupling.
     #[inline]
     fn particle_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {
-        (cv.flux_explicit[idx] + cv.flux_drag[idx] * u - cv.flux_pressure[idx] * self.grad[idx])
+        (cv.flux_explicit.at(idx) + cv.flux_drag.at(idx) * u
+            - cv.flux_pressure.at(idx) * self.grad[idx])
             * inv_h
     }
 
@@ -982,7 +1025,7 @@ impl FaceSet {
             // Diagonal: inertia + implicit drag (Eq. 50). A molecular
             // viscosity would add its face conductances here and to the
             // neighbours below.
-            let mut a_p = inertia + cv.drag[idx];
+            let mut a_p = inertia + cv.drag.at(idx);
             let mut a_nb_sum = 0.0;
             let ijk = node_ijk(idx, self.dims);
             let mut diag_pos = start;
@@ -1041,7 +1084,7 @@ impl FaceSet {
             let s = a_p - a_nb_sum;
             self.a_sum[idx] = s;
             self.d[idx] = self.c[idx] / s;
-            self.base_rhs[idx] = inertia * u_old[idx] + cv.source[idx] + rho * th * om * g;
+            self.base_rhs[idx] = inertia * u_old[idx] + cv.source.at(idx) + rho * th * om * g;
         }
     }
 

@@ -643,6 +643,71 @@ fn same_input_same_bits() {
     assert_eq!(a, b);
 }
 
+/// The node-by-node layout is read to the same bits as one field per sum,
+/// and packing and unpacking give back the same sums.
+#[test]
+fn packed_sums_step_the_same_bits() {
+    let grid = Grid::from_extent([8, 7, 9], [0.08, 0.07, 0.09], [0.0; 3]).unwrap();
+    let boundary = BoundaryLayout::new(&grid, vec![opening(Side::ZMax, 0.0)]).unwrap();
+    let dt = 1e-3;
+    let coupling = Coupling {
+        x: random_sums::<XFace>(&grid, 21, dt),
+        y: random_sums::<YFace>(&grid, 22, dt),
+        z: random_sums::<ZFace>(&grid, 23, dt),
+    };
+    let packed = PackedCoupling::from(&coupling);
+    assert_eq!(packed.unpack(&grid), coupling);
+    assert_eq!(packed.dims(mppic_grid::Axis::Y), [8, 8, 9]);
+    let run = |packed_layout: bool| {
+        let (mut fluid, mut state) = at_rest(&grid, &boundary, 1.2);
+        for _ in 0..3 {
+            let report = if packed_layout {
+                fluid.step_packed(&mut state, &packed, [0.0, 0.0, -G], dt)
+            } else {
+                fluid.step(&mut state, &coupling, [0.0, 0.0, -G], dt)
+            };
+            assert!(report.unwrap().converged);
+        }
+        state
+    };
+    let fields = run(false);
+    assert!(max_abs(fields.velocity.z.as_slice()) > 0.0);
+    assert_eq!(run(true), fields);
+}
+
+/// A non-finite packed sum is refused with the sum's name and its node.
+#[test]
+fn packed_sums_name_a_bad_value() {
+    let grid = Grid::from_extent([3, 3, 3], [0.03; 3], [0.0; 3]).unwrap();
+    let boundary = BoundaryLayout::walls(&grid);
+    let (mut fluid, mut state) = at_rest(&grid, &boundary, 1.0);
+    let mut packed = PackedCoupling::zeros(&grid);
+    // z-face node (1, 2, 3) = 1 + 3·(2 + 3·3) = 34; its pressure flux sum.
+    let (_, [_, _, flux_z]) = packed.rows_mut();
+    flux_z[PackedCoupling::FLUX * 34 + 1] = f64::NAN;
+    let err = fluid
+        .step_packed(&mut state, &packed, [0.0; 3], 1e-3)
+        .unwrap_err();
+    match err {
+        FluidError::NonFinite { what, field, at } => {
+            assert_eq!(
+                (what, field, at),
+                ("coupling.z", "flux_pressure", [1, 2, 3])
+            );
+        }
+        other => panic!("{other}"),
+    }
+    packed.clear();
+    assert!(fluid
+        .step_packed(&mut state, &packed, [0.0; 3], 1e-3)
+        .is_ok());
+    let other = PackedCoupling::zeros(&Grid::from_extent([3, 3, 4], [0.03; 3], [0.0; 3]).unwrap());
+    assert!(matches!(
+        fluid.step_packed(&mut state, &other, [0.0; 3], 1e-3),
+        Err(FluidError::Shape { .. })
+    ));
+}
+
 #[test]
 fn bad_input_is_an_error_not_a_panic() {
     let grid = Grid::from_extent([3, 3, 3], [0.03; 3], [0.0; 3]).unwrap();

@@ -41,6 +41,12 @@ fn column_offsets(strides: [usize; 3]) -> [isize; 7] {
     [-s[0], s[0], -s[1], s[1], -s[2], s[2], 0]
 }
 
+/// No adjacent cell (a boundary face's outer side).
+const NO_CELL: u32 = u32::MAX;
+
+/// Work vectors of a face set's BiCGSTAB momentum solve.
+const MOMENTUM_WORK: usize = 6;
+
 /// One face set (the nodes of one momentum component) with its matrix and
 /// scratch.
 #[derive(Debug)]
@@ -57,17 +63,23 @@ struct FaceSet {
     kind: Vec<NodeKind>,
     /// Open fraction (1 for interior faces, 0 for walls).
     open: Vec<f64>,
-    /// Boundary pressure of pressure nodes (Pa).
-    boundary_pressure: Vec<f64>,
+    /// One value per node whose meaning follows its kind: the boundary
+    /// pressure (Pa) of a `Pressure` node, the fixed volume flow along
+    /// +axis (m³/s, A·f·(±U)) of a `Fixed` node, 0 on interior nodes. The
+    /// two were separate arrays, each zero on all but its own kind.
+    boundary_value: Vec<f64>,
     /// Pressure nodes fed from a reservoir at rest (pressure inlets): fluid
     /// entering through them brings no momentum.
     reservoir: Vec<bool>,
-    /// Fixed volume flow of fixed nodes along +axis (m³/s): A·f·(±U).
-    fixed_flow: Vec<f64>,
-    /// Control volume Ω_ζ (m³).
-    omega: Vec<f64>,
-    /// Adjacent cells (lower, upper); `usize::MAX` where none.
-    cells: Vec<[usize; 2]>,
+    /// The control volume Ω_ζ (m³) of an interior node (one cell); the
+    /// boundary nodes, the only others, have half of it
+    /// ([`FaceSet::omega`]).
+    cell_volume: f64,
+    /// Half a cell (m³), the control volume of a boundary node.
+    half_cell_volume: f64,
+    /// Adjacent cells (lower, upper) as u32 (a grid has fewer than 2³²
+    /// nodes); [`NO_CELL`] where none.
+    cells: Vec<[u32; 2]>,
     // --- per step ---
     theta: Vec<f64>,
     /// Pressure coefficient Ω − G (m³).
@@ -80,8 +92,8 @@ struct FaceSet {
     base_rhs: Vec<f64>,
     rhs: Vec<f64>,
     grad: Vec<f64>,
-    /// BiCGSTAB scratch.
-    work: [Vec<f64>; 8],
+    /// BiCGSTAB scratch ([`MOMENTUM_WORK`] vectors; `work[0]` is the residual).
+    work: [Vec<f64>; MOMENTUM_WORK],
     /// The momentum scale of [`FaceSet::residual`], when `grad`, `rhs` and
     /// `work[0]` (= rhs − A u) are still those of the current u and p: the
     /// next outer iteration's momentum solve starts from them instead of
@@ -123,6 +135,18 @@ fn lin(ijk: [usize; 3], dims: [usize; 3]) -> usize {
 }
 
 impl FaceSet {
+    /// The control volume Ω_ζ of node `idx` (m³): one cell inside, half a
+    /// cell on the boundary (every boundary node is `Fixed` or `Pressure`,
+    /// every other node `Interior`).
+    #[inline]
+    fn omega(&self, idx: usize) -> f64 {
+        if self.kind[idx] == NodeKind::Interior {
+            self.cell_volume
+        } else {
+            self.half_cell_volume
+        }
+    }
+
     fn new(grid: &Grid, boundary: &BoundaryLayout, axis: usize) -> Result<Self, FluidError> {
         let cells_dims = grid.cells();
         let mut dims = cells_dims;
@@ -153,25 +177,22 @@ impl FaceSet {
         }
         let mut kind = vec![NodeKind::Interior; n];
         let mut open = vec![1.0; n];
-        let mut boundary_pressure = vec![0.0; n];
+        let mut boundary_value = vec![0.0; n];
         let mut reservoir = vec![false; n];
-        let mut fixed_flow = vec![0.0; n];
-        let mut omega = vec![vol; n];
-        let mut cells = vec![[usize::MAX; 2]; n];
+        let mut cells = vec![[NO_CELL; 2]; n];
         for (idx, cell_pair) in cells.iter_mut().enumerate() {
             let ijk = node_ijk(idx, dims);
             let ia = ijk[axis];
             if ia > 0 {
                 let mut c = ijk;
                 c[axis] = ia - 1;
-                cell_pair[0] = lin(c, cells_dims);
+                cell_pair[0] = lin(c, cells_dims) as u32;
             }
             if ia < n_axis {
-                cell_pair[1] = lin(ijk, cells_dims);
+                cell_pair[1] = lin(ijk, cells_dims) as u32;
             }
             if ia == 0 || ia == n_axis {
                 let side = if ia == 0 { lower_side } else { upper_side };
-                omega[idx] = 0.5 * vol;
                 let face = boundary.face(side, ijk[pa.index()], ijk[pb.index()]);
                 let k = boundary.kind_of(face);
                 let f = face.open_fraction;
@@ -189,12 +210,12 @@ impl FaceSet {
                     BoundaryKind::PressureOpening { pressure } => {
                         kind[idx] = NodeKind::Pressure;
                         open[idx] = f;
-                        boundary_pressure[idx] = pressure;
+                        boundary_value[idx] = pressure;
                     }
                     BoundaryKind::PressureInlet { pressure } => {
                         kind[idx] = NodeKind::Pressure;
                         open[idx] = f;
-                        boundary_pressure[idx] = pressure;
+                        boundary_value[idx] = pressure;
                         reservoir[idx] = true;
                     }
                     BoundaryKind::VelocityInlet {
@@ -202,7 +223,7 @@ impl FaceSet {
                     } => {
                         kind[idx] = NodeKind::Fixed;
                         open[idx] = f;
-                        fixed_flow[idx] = inward * area * f * superficial_velocity;
+                        boundary_value[idx] = inward * area * f * superficial_velocity;
                     }
                 }
             }
@@ -253,10 +274,10 @@ impl FaceSet {
             area,
             kind,
             open,
-            boundary_pressure,
+            boundary_value,
             reservoir,
-            fixed_flow,
-            omega,
+            cell_volume: vol,
+            half_cell_volume: 0.5 * vol,
             cells,
             theta: vec![1.0; n],
             c: vec![0.0; n],
@@ -291,7 +312,7 @@ impl FaceSet {
     ) -> usize {
         let mut clamped = 0;
         for idx in 0..self.len() {
-            let om = self.omega[idx];
+            let om = self.omega(idx);
             let mut th = 1.0 - cv.particle_volume.at(idx) / om;
             if th < min_theta {
                 th = min_theta;
@@ -305,7 +326,7 @@ impl FaceSet {
             if self.kind[idx] == NodeKind::Fixed {
                 let f = self.open[idx];
                 u[idx] = if f > 0.0 {
-                    self.fixed_flow[idx] / (self.area * f * th)
+                    self.boundary_value[idx] / (self.area * f * th)
                 } else {
                     0.0
                 };
@@ -842,6 +863,7 @@ impl FluidSolver {
                     }
                 };
                 let [lo, up] = set.cells[idx];
+                let (lo, up) = (lo as usize, up as usize);
                 if set.kind[idx] == NodeKind::Interior {
                     let c = match a {
                         0 => &mut op.cx,
@@ -850,7 +872,7 @@ impl FluidSolver {
                     };
                     c[lo] = coeff;
                 } else {
-                    let cell = if lo != usize::MAX { lo } else { up };
+                    let cell = if lo != NO_CELL as usize { lo } else { up };
                     op.diag[cell] += 2.0 * coeff;
                 }
             }
@@ -960,11 +982,11 @@ fn outflow(
         for idx in 0..set.len() {
             let q = flow(set, idx, u[idx], cv, inv_h);
             let [lo, up] = set.cells[idx];
-            if lo != usize::MAX {
-                out[lo] += q;
+            if lo != NO_CELL {
+                out[lo as usize] += q;
             }
-            if up != usize::MAX {
-                out[up] -= q;
+            if up != NO_CELL {
+                out[up as usize] -= q;
             }
         }
     }
@@ -975,7 +997,7 @@ impl FaceSet {
     #[inline]
     fn mixture_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {
         match self.kind[idx] {
-            NodeKind::Fixed => self.fixed_flow[idx],
+            NodeKind::Fixed => self.boundary_value[idx],
             _ => {
                 self.area * self.open[idx] * self.theta[idx] * u
                     + self.particle_flow(idx, u, cv, inv_h)
@@ -1020,7 +1042,7 @@ impl FaceSet {
                 continue;
             }
             let th = self.theta[idx];
-            let om = self.omega[idx];
+            let om = self.omega(idx);
             let inertia = rho * th * om / dt;
             // Diagonal: inertia + implicit drag (Eq. 50). A molecular
             // viscosity would add its face conductances here and to the
@@ -1091,17 +1113,18 @@ impl FaceSet {
     /// ∇p on the unknown nodes from cell pressures and boundary pressures.
     fn pressure_gradient(&mut self, p: &[f64]) {
         let inv_h = 1.0 / self.h;
-        let (kind, cells, pbs) = (&self.kind, &self.cells, &self.boundary_pressure);
+        let (kind, cells, pbs) = (&self.kind, &self.cells, &self.boundary_value);
         for_chunks_mut(&mut self.grad, |o, gc| {
             for (t, g) in gc.iter_mut().enumerate() {
                 let idx = o + t;
                 let [lo, up] = cells[idx];
+                let (lo, up) = (lo as usize, up as usize);
                 *g = match kind[idx] {
                     NodeKind::Fixed => 0.0,
                     NodeKind::Interior => (p[up] - p[lo]) * inv_h,
                     NodeKind::Pressure => {
                         let pb = pbs[idx];
-                        if lo == usize::MAX {
+                        if lo == NO_CELL as usize {
                             (p[up] - pb) * 2.0 * inv_h
                         } else {
                             (pb - p[lo]) * 2.0 * inv_h
@@ -1223,7 +1246,12 @@ impl FaceSet {
         let scale = fresh.unwrap_or_else(|| self.momentum_scale(u));
         let target = (control.relative_tolerance * scale).max(control.absolute_tolerance);
         let mut w = std::mem::take(&mut self.work);
-        let [r, rhat, p, v, y, sv, z, t] = &mut w;
+        // Six vectors: s = r − α v is formed in r (r is not read again
+        // before the next residual, which is written over it), and the
+        // preconditioned y = p/a_P and z = s/a_P share one vector (y is dead
+        // once u has taken α y, before z is formed). The arithmetic is that
+        // of the textbook eight-vector form, value for value.
+        let [r, rhat, p, v, yz, t] = &mut w;
         if fresh.is_none() {
             self.residual_vector(u, r);
         }
@@ -1247,48 +1275,49 @@ impl FaceSet {
                 let beta = (rho_new / rho) * (alpha / omega);
                 rho = rho_new;
                 let (rr, vv) = (&*r, &*v);
-                for_chunks_mut2(p, y, |o, pc, yc| {
+                for_chunks_mut2(p, yz, |o, pc, yc| {
                     for t in 0..pc.len() {
                         let i = o + t;
                         pc[t] = rr[i] + beta * (pc[t] - omega * vv[i]);
                         yc[t] = pc[t] / a_p[i];
                     }
                 });
-                self.apply(y, v);
+                self.apply(yz, v);
                 let rv = dot(rhat, v);
                 if rv == 0.0 || !rv.is_finite() {
                     break;
                 }
                 alpha = rho / rv;
-                let (rr, vv, yy) = (&*r, &*v, &*y);
-                for_chunks_mut2(u, sv, |o, uc, sc| {
+                let (vv, yy) = (&*v, &*yz);
+                // u += α y; s = r − α v, in r.
+                for_chunks_mut2(u, r, |o, uc, sc| {
                     for t in 0..uc.len() {
                         let i = o + t;
                         uc[t] += alpha * yy[i];
-                        sc[t] = rr[i] - alpha * vv[i];
+                        sc[t] -= alpha * vv[i];
                     }
                 });
-                res = maxabs(sv);
+                res = maxabs(r);
                 if res <= target {
-                    r.copy_from_slice(sv);
                     ok = true;
                     break;
                 }
-                let ss = &*sv;
-                for_chunks_mut(z, |o, zc| {
+                let ss = &*r;
+                for_chunks_mut(yz, |o, zc| {
                     for t in 0..zc.len() {
                         zc[t] = ss[o + t] / a_p[o + t];
                     }
                 });
-                self.apply(z, t);
+                self.apply(yz, t);
                 let tt = dot(t, t);
-                omega = if tt > 0.0 { dot(t, sv) / tt } else { 0.0 };
-                let (ss, zz, tt) = (&*sv, &*z, &*t);
+                omega = if tt > 0.0 { dot(t, r) / tt } else { 0.0 };
+                let (zz, tt) = (&*yz, &*t);
+                // u += ω z; r = s − ω t, in r.
                 for_chunks_mut2(u, r, |o, uc, rc| {
                     for q in 0..uc.len() {
                         let i = o + q;
                         uc[q] += omega * zz[i];
-                        rc[q] = ss[i] - omega * tt[i];
+                        rc[q] -= omega * tt[i];
                     }
                 });
                 res = maxabs(r);
@@ -1312,11 +1341,12 @@ impl FaceSet {
             for (t, ui) in uc.iter_mut().enumerate() {
                 let idx = o + t;
                 let [lo, up] = self.cells[idx];
+                let (lo, up) = (lo as usize, up as usize);
                 let g = match self.kind[idx] {
                     NodeKind::Fixed => continue,
                     NodeKind::Interior => (p_corr[up] - p_corr[lo]) * inv_h,
                     NodeKind::Pressure => {
-                        if lo == usize::MAX {
+                        if lo == NO_CELL as usize {
                             p_corr[up] * 2.0 * inv_h
                         } else {
                             -p_corr[lo] * 2.0 * inv_h

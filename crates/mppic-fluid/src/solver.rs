@@ -41,6 +41,71 @@ fn column_offsets(strides: [usize; 3]) -> [isize; 7] {
     [-s[0], s[0], -s[1], s[1], -s[2], s[2], 0]
 }
 
+/// What a boundary node of a face set carries.
+#[derive(Debug, Clone, Copy)]
+struct BoundaryNode {
+    /// Open fraction (0 for walls).
+    open: f64,
+    /// The boundary pressure (Pa) of a `Pressure` node, the fixed volume
+    /// flow along +axis (m³/s, A·f·(±U)) of a `Fixed` node.
+    value: f64,
+    /// A pressure node fed from a reservoir at rest (a pressure inlet):
+    /// fluid entering through it brings no momentum.
+    reservoir: bool,
+}
+
+/// The boundary nodes of one face set, the two ends of every line of nodes
+/// along the set's axis: a table of two entries per line instead of arrays
+/// over every node, which interior nodes (all but 2 in n + 1) would fill
+/// with 1, 0 and false (17 B per face).
+#[derive(Debug)]
+struct BoundaryTable {
+    nodes: Vec<BoundaryNode>,
+    dims: [usize; 3],
+    axis: usize,
+}
+
+impl BoundaryTable {
+    fn new(dims: [usize; 3], axis: usize) -> Self {
+        let lines = dims.iter().product::<usize>() / dims[axis];
+        let closed = BoundaryNode {
+            open: 0.0,
+            value: 0.0,
+            reservoir: false,
+        };
+        Self {
+            nodes: vec![closed; 2 * lines],
+            dims,
+            axis,
+        }
+    }
+
+    /// The slot of the boundary node at `ijk` (its index along the axis is
+    /// 0 or the last).
+    #[inline]
+    fn slot(&self, ijk: [usize; 3]) -> usize {
+        let d = self.dims;
+        let (line, upper) = match self.axis {
+            0 => (ijk[1] + d[1] * ijk[2], ijk[0] > 0),
+            1 => (ijk[0] + d[0] * ijk[2], ijk[1] > 0),
+            _ => (ijk[0] + d[0] * ijk[1], ijk[2] > 0),
+        };
+        2 * line + usize::from(upper)
+    }
+
+    fn at_mut(&mut self, ijk: [usize; 3]) -> &mut BoundaryNode {
+        let s = self.slot(ijk);
+        &mut self.nodes[s]
+    }
+
+    /// The boundary node with linear node index `idx` (only for nodes that
+    /// are not `Interior`).
+    #[inline]
+    fn of(&self, idx: usize) -> &BoundaryNode {
+        &self.nodes[self.slot(node_ijk(idx, self.dims))]
+    }
+}
+
 /// No adjacent cell (a boundary face's outer side).
 const NO_CELL: u32 = u32::MAX;
 
@@ -61,16 +126,9 @@ struct FaceSet {
     /// Face area (m²).
     area: f64,
     kind: Vec<NodeKind>,
-    /// Open fraction (1 for interior faces, 0 for walls).
-    open: Vec<f64>,
-    /// One value per node whose meaning follows its kind: the boundary
-    /// pressure (Pa) of a `Pressure` node, the fixed volume flow along
-    /// +axis (m³/s, A·f·(±U)) of a `Fixed` node, 0 on interior nodes. The
-    /// two were separate arrays, each zero on all but its own kind.
-    boundary_value: Vec<f64>,
-    /// Pressure nodes fed from a reservoir at rest (pressure inlets): fluid
-    /// entering through them brings no momentum.
-    reservoir: Vec<bool>,
+    /// Open fraction, boundary pressure or flow and reservoir flag of the
+    /// boundary nodes (interior nodes are fully open and carry none).
+    boundary: BoundaryTable,
     /// The control volume Ω_ζ (m³) of an interior node (one cell); the
     /// boundary nodes, the only others, have half of it
     /// ([`FaceSet::omega`]).
@@ -135,6 +193,16 @@ fn lin(ijk: [usize; 3], dims: [usize; 3]) -> usize {
 }
 
 impl FaceSet {
+    /// The open fraction of node `idx`: 1 inside, the face's on the boundary.
+    #[inline]
+    fn open(&self, idx: usize) -> f64 {
+        if self.kind[idx] == NodeKind::Interior {
+            1.0
+        } else {
+            self.boundary.of(idx).open
+        }
+    }
+
     /// The control volume Ω_ζ of node `idx` (m³): one cell inside, half a
     /// cell on the boundary (every boundary node is `Fixed` or `Pressure`,
     /// every other node `Interior`).
@@ -176,9 +244,7 @@ impl FaceSet {
             }
         }
         let mut kind = vec![NodeKind::Interior; n];
-        let mut open = vec![1.0; n];
-        let mut boundary_value = vec![0.0; n];
-        let mut reservoir = vec![false; n];
+        let mut boundary_table = BoundaryTable::new(dims, axis);
         let mut cells = vec![[NO_CELL; 2]; n];
         for (idx, cell_pair) in cells.iter_mut().enumerate() {
             let ijk = node_ijk(idx, dims);
@@ -198,32 +264,33 @@ impl FaceSet {
                 let f = face.open_fraction;
                 // Into the box is +axis on the lower side, −axis on the upper.
                 let inward = if ia == 0 { 1.0 } else { -1.0 };
+                let node = boundary_table.at_mut(ijk);
                 match k {
                     BoundaryKind::Wall => {
                         kind[idx] = NodeKind::Fixed;
-                        open[idx] = 0.0;
+                        node.open = 0.0;
                     }
                     _ if f <= 0.0 => {
                         kind[idx] = NodeKind::Fixed;
-                        open[idx] = 0.0;
+                        node.open = 0.0;
                     }
                     BoundaryKind::PressureOpening { pressure } => {
                         kind[idx] = NodeKind::Pressure;
-                        open[idx] = f;
-                        boundary_value[idx] = pressure;
+                        node.open = f;
+                        node.value = pressure;
                     }
                     BoundaryKind::PressureInlet { pressure } => {
                         kind[idx] = NodeKind::Pressure;
-                        open[idx] = f;
-                        boundary_value[idx] = pressure;
-                        reservoir[idx] = true;
+                        node.open = f;
+                        node.value = pressure;
+                        node.reservoir = true;
                     }
                     BoundaryKind::VelocityInlet {
                         superficial_velocity,
                     } => {
                         kind[idx] = NodeKind::Fixed;
-                        open[idx] = f;
-                        boundary_value[idx] = inward * area * f * superficial_velocity;
+                        node.open = f;
+                        node.value = inward * area * f * superficial_velocity;
                     }
                 }
             }
@@ -273,9 +340,7 @@ impl FaceSet {
             h,
             area,
             kind,
-            open,
-            boundary_value,
-            reservoir,
+            boundary: boundary_table,
             cell_volume: vol,
             half_cell_volume: 0.5 * vol,
             cells,
@@ -324,14 +389,15 @@ impl FaceSet {
                 .max(min_theta * om)
                 .min(om);
             if self.kind[idx] == NodeKind::Fixed {
-                let f = self.open[idx];
+                let node = self.boundary.of(idx);
+                let f = node.open;
                 u[idx] = if f > 0.0 {
-                    self.boundary_value[idx] / (self.area * f * th)
+                    node.value / (self.area * f * th)
                 } else {
                     0.0
                 };
             }
-            phi[idx] = self.open[idx] * th * u[idx];
+            phi[idx] = self.open(idx) * th * u[idx];
         }
         clamped
     }
@@ -855,7 +921,7 @@ impl FluidSolver {
                 let coeff = match set.kind[idx] {
                     NodeKind::Fixed => continue,
                     NodeKind::Interior | NodeKind::Pressure => {
-                        let k = (set.area * set.open[idx] * set.theta[idx]
+                        let k = (set.area * set.open(idx) * set.theta[idx]
                             + cv.flux_drag.at(idx) * inv_h)
                             * set.d[idx]
                             + cv.flux_pressure.at(idx) * inv_h;
@@ -997,9 +1063,9 @@ impl FaceSet {
     #[inline]
     fn mixture_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {
         match self.kind[idx] {
-            NodeKind::Fixed => self.boundary_value[idx],
+            NodeKind::Fixed => self.boundary.of(idx).value,
             _ => {
-                self.area * self.open[idx] * self.theta[idx] * u
+                self.area * self.open(idx) * self.theta[idx] * u
                     + self.particle_flow(idx, u, cv, inv_h)
             }
         }
@@ -1094,11 +1160,11 @@ impl FaceSet {
             // expansion from the reservoir) instead of accelerating without
             // bound. Pressure openings keep the zero-gradient outside
             // velocity (a static ambient pressure).
-            if self.reservoir[idx] {
+            if self.kind[idx] == NodeKind::Pressure && self.boundary.of(idx).reservoir {
                 let outward = if ijk[a] == 0 { -1.0 } else { 1.0 };
                 let inflow = -outward * u_old[idx];
                 if inflow > 0.0 {
-                    a_p += rho * th * self.area * self.open[idx] * inflow;
+                    a_p += rho * th * self.area * self.open(idx) * inflow;
                 }
             }
             self.values[diag_pos] = a_p;
@@ -1113,7 +1179,7 @@ impl FaceSet {
     /// ∇p on the unknown nodes from cell pressures and boundary pressures.
     fn pressure_gradient(&mut self, p: &[f64]) {
         let inv_h = 1.0 / self.h;
-        let (kind, cells, pbs) = (&self.kind, &self.cells, &self.boundary_value);
+        let (kind, cells, table) = (&self.kind, &self.cells, &self.boundary);
         for_chunks_mut(&mut self.grad, |o, gc| {
             for (t, g) in gc.iter_mut().enumerate() {
                 let idx = o + t;
@@ -1123,7 +1189,7 @@ impl FaceSet {
                     NodeKind::Fixed => 0.0,
                     NodeKind::Interior => (p[up] - p[lo]) * inv_h,
                     NodeKind::Pressure => {
-                        let pb = pbs[idx];
+                        let pb = table.of(idx).value;
                         if lo == NO_CELL as usize {
                             (p[up] - pb) * 2.0 * inv_h
                         } else {

@@ -410,6 +410,11 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// One level of the multigrid hierarchy.
 #[derive(Debug, Clone)]
 struct Level {
+    /// Cell counts of the level.
+    dims: [usize; 3],
+    /// The level's operator; empty on the finest level, whose operator is
+    /// the caller's (passed to [`Multigrid::setup`] and
+    /// [`Multigrid::apply`]) rather than a copy of it.
     op: Stencil,
     inv_diag: Vec<f64>,
     /// log₂ of the agglomerate size along each axis from the finer level
@@ -421,10 +426,17 @@ struct Level {
 }
 
 impl Level {
+    /// Cells of the level.
+    fn len(&self) -> usize {
+        self.dims.iter().product()
+    }
+
     fn new(dims: [usize; 3], shift: [u32; 3]) -> Self {
         let n = dims[0] * dims[1] * dims[2];
+        let finest = shift == [0; 3];
         Self {
-            op: Stencil::zeros(dims),
+            dims,
+            op: Stencil::zeros(if finest { [0; 3] } else { dims }),
             inv_diag: vec![0.0; n],
             shift,
             x: vec![0.0; n],
@@ -515,7 +527,7 @@ impl Multigrid {
             d = shifted_dims(d, s);
             levels.push(Level::new(d, s));
         }
-        let nc = levels.last().map_or(0, |l| l.op.len());
+        let nc = levels.last().map_or(0, |l| l.len());
         Self {
             levels,
             coarse_factor: vec![0.0; nc * nc],
@@ -532,21 +544,17 @@ impl Multigrid {
 
     /// Cell counts of every level, finest first.
     pub fn level_dims(&self) -> Vec<[usize; 3]> {
-        self.levels.iter().map(|l| l.op.dims).collect()
+        self.levels.iter().map(|l| l.dims).collect()
     }
 
     /// Build the coarse operators from the fine one (no allocation unless
-    /// the coarsening plan changed).
+    /// the coarsening plan changed). The fine operator is not copied:
+    /// [`Multigrid::apply`] must be given the same one, unchanged.
     pub fn setup(&mut self, fine: &Stencil) {
-        assert_eq!(fine.dims, self.levels[0].op.dims, "multigrid: dims");
-        let l0 = &mut self.levels[0].op;
-        l0.cx.copy_from_slice(&fine.cx);
-        l0.cy.copy_from_slice(&fine.cy);
-        l0.cz.copy_from_slice(&fine.cz);
-        l0.diag.copy_from_slice(&fine.diag);
+        assert_eq!(fine.dims, self.levels[0].dims, "multigrid: dims");
         let mut l = 0;
         loop {
-            let op = &self.levels[l].op;
+            let op = if l == 0 { fine } else { &self.levels[l].op };
             let s = coarsening_of(op);
             if op.len() <= COARSEST || s == [0; 3] {
                 self.levels.truncate(l + 1);
@@ -556,22 +564,29 @@ impl Multigrid {
             let reuse = self
                 .levels
                 .get(l + 1)
-                .is_some_and(|c| c.shift == s && c.op.dims == cd);
+                .is_some_and(|c| c.shift == s && c.dims == cd);
             if !reuse {
                 self.levels.truncate(l + 1);
                 self.levels.push(Level::new(cd, s));
             }
             let (head, tail) = self.levels.split_at_mut(l + 1);
-            restrict_operator(&head[l].op, &mut tail[0].op, s, self.coarse_scale);
+            let op = if l == 0 { fine } else { &head[l].op };
+            restrict_operator(op, &mut tail[0].op, s, self.coarse_scale);
             l += 1;
         }
-        for lv in &mut self.levels {
-            for (inv, &d) in lv.inv_diag.iter_mut().zip(&lv.op.diag) {
+        for (l, lv) in self.levels.iter_mut().enumerate() {
+            let diag = if l == 0 { &fine.diag } else { &lv.op.diag };
+            for (inv, &d) in lv.inv_diag.iter_mut().zip(diag) {
                 *inv = 1.0 / d;
             }
         }
         // Dense Cholesky of the coarsest operator.
-        let op = &self.levels.last().expect("at least one level").op;
+        let last = self.levels.len() - 1;
+        let op = if last == 0 {
+            fine
+        } else {
+            &self.levels[last].op
+        };
         let n = op.len();
         self.coarse_factor.resize(n * n, 0.0);
         let a = &mut self.coarse_factor;
@@ -604,72 +619,70 @@ impl Multigrid {
         self.coarse_ok
     }
 
-    /// z = M⁻¹ r: one V-cycle from a zero guess.
-    pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+    /// z = M⁻¹ r: one V-cycle from a zero guess, on the operator `fine`
+    /// that [`Multigrid::setup`] was given.
+    pub fn apply(&mut self, fine: &Stencil, r: &[f64], z: &mut [f64]) {
+        assert_eq!(fine.dims, self.levels[0].dims, "multigrid: dims");
         self.levels[0].b.copy_from_slice(r);
-        self.cycle(0);
+        self.cycle(0, fine);
         z.copy_from_slice(&self.levels[0].x);
     }
 
-    fn cycle(&mut self, l: usize) {
+    fn cycle(&mut self, l: usize, finest: &Stencil) {
         let last = self.levels.len() - 1;
         if l == last {
             let lv = &mut self.levels[l];
             lv.x.copy_from_slice(&lv.b);
-            dense_solve(&self.coarse_factor, lv.op.len(), &mut lv.x);
+            dense_solve(&self.coarse_factor, lv.len(), &mut lv.x);
             return;
         }
         {
-            let lv = &mut self.levels[l];
+            let Level {
+                dims,
+                op,
+                inv_diag,
+                x,
+                b,
+                ..
+            } = &mut self.levels[l];
+            let op = if l == 0 { finest } else { &*op };
             for s in 0..self.sweeps {
                 if s == 0 {
                     // The first red half sweep from x = 0 reads only zeros.
-                    first_red(lv.op.dims, &lv.b, &lv.inv_diag, &mut lv.x);
+                    first_red(*dims, b, inv_diag, x);
                 } else {
-                    lv.op.gauss_seidel_colour(&lv.b, &lv.inv_diag, &mut lv.x, 0);
+                    op.gauss_seidel_colour(b, inv_diag, x, 0);
                 }
-                lv.op.gauss_seidel_colour(&lv.b, &lv.inv_diag, &mut lv.x, 1);
+                op.gauss_seidel_colour(b, inv_diag, x, 1);
             }
             if self.sweeps == 0 {
-                lv.x.fill(0.0);
+                x.fill(0.0);
             }
         }
         {
             let (head, tail) = self.levels.split_at_mut(l + 1);
             let fine = &mut head[l];
             let coarse = &mut tail[0];
-            fine.op.apply(&fine.x, &mut fine.r);
+            let op = if l == 0 { finest } else { &fine.op };
+            op.apply(&fine.x, &mut fine.r);
             let (r, b) = (&mut fine.r, &fine.b);
             for_chunks_mut(r, |off, rc| {
                 for (ri, bi) in rc.iter_mut().zip(&b[off..]) {
                     *ri = bi - *ri;
                 }
             });
-            aggregate_sum(
-                fine.op.dims,
-                &fine.r,
-                coarse.shift,
-                coarse.op.dims,
-                &mut coarse.b,
-            );
+            aggregate_sum(fine.dims, &fine.r, coarse.shift, coarse.dims, &mut coarse.b);
         }
-        self.cycle(l + 1);
+        self.cycle(l + 1, finest);
         {
             let (head, tail) = self.levels.split_at_mut(l + 1);
             let fine = &mut head[l];
             let coarse = &tail[0];
-            prolong_add(
-                fine.op.dims,
-                &mut fine.x,
-                coarse.shift,
-                coarse.op.dims,
-                &coarse.x,
-            );
+            prolong_add(fine.dims, &mut fine.x, coarse.shift, coarse.dims, &coarse.x);
+            let op = if l == 0 { finest } else { &fine.op };
             for _ in 0..self.sweeps {
-                fine.op
-                    .gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 1);
-                fine.op
-                    .gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 0);
+                op.gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 1);
+                op.gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 0);
             }
         }
     }
@@ -1158,7 +1171,7 @@ impl PressureSystem {
 
     fn precondition(&mut self) {
         match &mut self.mg {
-            Some(mg) => mg.apply(&self.r, &mut self.z),
+            Some(mg) => mg.apply(&self.op, &self.r, &mut self.z),
             None => {
                 for ((z, r), d) in self.z.iter_mut().zip(&self.r).zip(&self.inv_diag) {
                     *z = r * d;

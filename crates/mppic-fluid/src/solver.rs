@@ -142,10 +142,9 @@ struct FaceSet {
     theta: Vec<f64>,
     /// Pressure coefficient Ω − G (m³).
     c: Vec<f64>,
-    /// a_P − Σ a_nb (kg/s).
+    /// a_P − Σ a_nb (kg/s); 1 on fixed nodes. With `c` it gives SIMPLEC's
+    /// d ([`FaceSet::d`]).
     a_sum: Vec<f64>,
-    /// SIMPLEC d = c / (a_P − Σ a_nb) (m³ s/kg).
-    d: Vec<f64>,
     /// Everything but the pressure and deferred-correction terms (N).
     base_rhs: Vec<f64>,
     rhs: Vec<f64>,
@@ -193,6 +192,14 @@ fn lin(ijk: [usize; 3], dims: [usize; 3]) -> usize {
 }
 
 impl FaceSet {
+    /// SIMPLEC d = c / (a_P − Σ a_nb) (m³ s/kg) of an unknown node (not
+    /// `Fixed`), from the values of the last assembly; computed where it is
+    /// used rather than stored (8 B per face).
+    #[inline]
+    fn d(&self, idx: usize) -> f64 {
+        self.c[idx] / self.a_sum[idx]
+    }
+
     /// The open fraction of node `idx`: 1 inside, the face's on the boundary.
     #[inline]
     fn open(&self, idx: usize) -> f64 {
@@ -347,7 +354,6 @@ impl FaceSet {
             theta: vec![1.0; n],
             c: vec![0.0; n],
             a_sum: vec![0.0; n],
-            d: vec![0.0; n],
             base_rhs: vec![0.0; n],
             rhs: vec![0.0; n],
             grad: vec![0.0; n],
@@ -923,7 +929,7 @@ impl FluidSolver {
                     NodeKind::Interior | NodeKind::Pressure => {
                         let k = (set.area * set.open(idx) * set.theta[idx]
                             + cv.flux_drag.at(idx) * inv_h)
-                            * set.d[idx]
+                            * set.d(idx)
                             + cv.flux_pressure.at(idx) * inv_h;
                         k * inv_h
                     }
@@ -1103,7 +1109,6 @@ impl FaceSet {
                 self.values[start] = 1.0;
                 self.a_p[idx] = 1.0;
                 self.a_sum[idx] = 1.0;
-                self.d[idx] = 0.0;
                 self.base_rhs[idx] = 0.0;
                 continue;
             }
@@ -1171,7 +1176,6 @@ impl FaceSet {
             self.a_p[idx] = a_p;
             let s = a_p - a_nb_sum;
             self.a_sum[idx] = s;
-            self.d[idx] = self.c[idx] / s;
             self.base_rhs[idx] = inertia * u_old[idx] + cv.source.at(idx) + rho * th * om * g;
         }
     }
@@ -1419,7 +1423,7 @@ impl FaceSet {
                         }
                     }
                 };
-                *ui -= self.d[idx] * g;
+                *ui -= self.d(idx) * g;
             }
         });
     }

@@ -431,16 +431,20 @@ impl Level {
         self.dims.iter().product()
     }
 
+    /// A level of `dims` cells; the finest (`shift` [0; 3]) holds no
+    /// operator and no right-hand side or solution, which are the
+    /// caller's (see [`Multigrid::apply`]).
     fn new(dims: [usize; 3], shift: [u32; 3]) -> Self {
         let n = dims[0] * dims[1] * dims[2];
         let finest = shift == [0; 3];
+        let coarse_only = |len: usize| if finest { Vec::new() } else { vec![0.0; len] };
         Self {
             dims,
             op: Stencil::zeros(if finest { [0; 3] } else { dims }),
             inv_diag: vec![0.0; n],
             shift,
-            x: vec![0.0; n],
-            b: vec![0.0; n],
+            x: coarse_only(n),
+            b: coarse_only(n),
             r: vec![0.0; n],
         }
     }
@@ -620,12 +624,30 @@ impl Multigrid {
     }
 
     /// z = M⁻¹ r: one V-cycle from a zero guess, on the operator `fine`
-    /// that [`Multigrid::setup`] was given.
+    /// that [`Multigrid::setup`] was given. Allocates two vectors of the
+    /// fine size per call; [`Multigrid::apply_in_place`], which the
+    /// pressure system uses, does not.
     pub fn apply(&mut self, fine: &Stencil, r: &[f64], z: &mut [f64]) {
+        let n = self.levels[0].len();
+        let mut b = r.to_vec();
+        let mut x = vec![0.0; n];
+        self.apply_in_place(fine, &mut b, &mut x);
+        z.copy_from_slice(&x);
+    }
+
+    /// [`Multigrid::apply`] on the caller's vectors: `r` is lent to the
+    /// finest level as its right-hand side and `z` as its solution (they
+    /// are swapped in and back out, so no copy is made and the finest
+    /// level keeps no vectors of its own); `r` is unchanged on return.
+    pub fn apply_in_place(&mut self, fine: &Stencil, r: &mut Vec<f64>, z: &mut Vec<f64>) {
         assert_eq!(fine.dims, self.levels[0].dims, "multigrid: dims");
-        self.levels[0].b.copy_from_slice(r);
+        let n = self.levels[0].len();
+        assert!(r.len() == n && z.len() == n, "multigrid: vector lengths");
+        std::mem::swap(&mut self.levels[0].b, r);
+        std::mem::swap(&mut self.levels[0].x, z);
         self.cycle(0, fine);
-        z.copy_from_slice(&self.levels[0].x);
+        std::mem::swap(&mut self.levels[0].b, r);
+        std::mem::swap(&mut self.levels[0].x, z);
     }
 
     fn cycle(&mut self, l: usize, finest: &Stencil) {
@@ -1025,6 +1047,7 @@ pub struct PressureSystem {
     /// The operator (values refreshed every step).
     pub op: Stencil,
     kind: PressureSolver,
+    /// 1/diagonal for the Jacobi preconditioner (empty for the others).
     inv_diag: Vec<f64>,
     mg: Option<Multigrid>,
     r: Vec<f64>,
@@ -1081,7 +1104,13 @@ impl PressureSystem {
         Ok(Self {
             op,
             kind,
-            inv_diag: vec![0.0; n],
+            // Only the Jacobi preconditioner reads it (the multigrid keeps
+            // its own per level).
+            inv_diag: if matches!(kind, PressureSolver::JacobiCg) {
+                vec![0.0; n]
+            } else {
+                Vec::new()
+            },
             mg,
             r: vec![0.0; n],
             z: vec![0.0; n],
@@ -1110,14 +1139,13 @@ impl PressureSystem {
     /// Refresh the preconditioner or factorisation after `op` changed.
     /// Returns false when the operator is not positive definite.
     pub fn prepare(&mut self) -> bool {
-        let mut ok = true;
+        let mut ok = self.op.diag.iter().all(|&d| d > 0.0 && d.is_finite());
         for (inv, &d) in self.inv_diag.iter_mut().zip(&self.op.diag) {
-            if d > 0.0 && d.is_finite() {
-                *inv = 1.0 / d;
+            *inv = if d > 0.0 && d.is_finite() {
+                1.0 / d
             } else {
-                *inv = 0.0;
-                ok = false;
-            }
+                0.0
+            };
         }
         if let Some(mg) = &mut self.mg {
             mg.setup(&self.op);
@@ -1171,7 +1199,7 @@ impl PressureSystem {
 
     fn precondition(&mut self) {
         match &mut self.mg {
-            Some(mg) => mg.apply(&self.op, &self.r, &mut self.z),
+            Some(mg) => mg.apply_in_place(&self.op, &mut self.r, &mut self.z),
             None => {
                 for ((z, r), d) in self.z.iter_mut().zip(&self.r).zip(&self.inv_diag) {
                     *z = r * d;
@@ -1309,6 +1337,27 @@ mod tests {
         absolute_tolerance: 0.0,
         max_iterations: 500,
     };
+
+    /// The V-cycle on lent vectors is the V-cycle on copies, bit for bit,
+    /// and leaves the right-hand side as it was.
+    #[test]
+    fn multigrid_in_place_is_the_copying_cycle() {
+        let dims = [12, 10, 9];
+        let mut sys = PressureSystem::new(dims, PressureSolver::MultigridCg).unwrap();
+        operator(&mut sys, [0.01; 3]);
+        assert!(sys.prepare());
+        let b = rhs(sys.op.len());
+        let op = sys.op.clone();
+        let mg = sys.mg.as_mut().unwrap();
+        let mut copied = vec![0.0; b.len()];
+        mg.apply(&op, &b, &mut copied);
+        let mut lent_b = b.clone();
+        let mut lent_z = vec![f64::NAN; b.len()];
+        mg.apply_in_place(&op, &mut lent_b, &mut lent_z);
+        assert_eq!(lent_b, b);
+        assert_eq!(lent_z, copied);
+        assert!(copied.iter().any(|&v| v != 0.0));
+    }
 
     #[test]
     fn stretched_cells_semi_coarsen_and_converge_fast() {

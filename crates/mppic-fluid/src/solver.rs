@@ -24,7 +24,7 @@ enum NodeKind {
     Fixed,
 }
 
-/// Direction marker of the diagonal entry in `entry_dir`.
+/// Direction marker of the diagonal entry (see [`row_dirs`]).
 const DIAG: u8 = 6;
 
 /// The column of a stored entry of row `row`: the neighbour one stride
@@ -33,6 +33,17 @@ const DIAG: u8 = 6;
 #[inline(always)]
 fn column(offsets: &[isize; 7], row: usize, dir: u8) -> usize {
     row.wrapping_add_signed(offsets[dir as usize])
+}
+
+/// The order of a row's stored entries: −z, −y, −x, diagonal, +x, +y, +z
+/// (directions 2·axis + upper, and [`DIAG`]).
+const ROW_ORDER: [u8; 7] = [4, 2, 0, DIAG, 1, 3, 5];
+
+/// The directions of a row's stored entries, in stored order, from the
+/// row's mask (bit `d` set when direction `d` is stored).
+#[inline]
+fn row_dirs(mask: u8) -> impl Iterator<Item = u8> {
+    ROW_ORDER.into_iter().filter(move |&d| mask & (1 << d) != 0)
 }
 
 /// The column offsets of the seven directions of a set with `strides`.
@@ -161,15 +172,17 @@ struct FaceSet {
     /// Momentum matrix in compressed rows, structure fixed at
     /// construction: row pointers as u32 (a face set has at most 2³²
     /// entries) and the values; an entry's column is not stored but follows
-    /// from its `entry_dir` and the strides ([`column`]), which keeps 96 B
+    /// from its direction and the strides ([`column`]), which keeps 96 B
     /// per face off the usize columns and row pointers of a general sparse
-    /// matrix.
+    /// matrix, and the directions are one mask per row ([`row_dirs`]), not
+    /// one byte per entry.
     row_ptr: Vec<u32>,
     values: Vec<f64>,
     /// [`column_offsets`] of this set's strides.
     column_offsets: [isize; 7],
-    /// Which neighbour each stored entry is (2·axis + upper) or `DIAG`.
-    entry_dir: Vec<u8>,
+    /// Per row, which directions are stored (bit 2·axis + upper, and bit
+    /// [`DIAG`]); the entries follow [`ROW_ORDER`].
+    row_mask: Vec<u8>,
     /// |ṁ| through the CV face towards each stored neighbour (kg/s), for
     /// the deferred correction; empty (and never written) when the
     /// settings' `convection_blend` is 0, which leaves it unused: 56 B per
@@ -308,28 +321,26 @@ impl FaceSet {
         // each entry keeps only its direction, its column being
         // [`column`] of it.
         let mut row_ptr = Vec::with_capacity(n + 1);
-        let mut entry_dir = Vec::with_capacity(7 * n);
+        let mut row_mask = Vec::with_capacity(n);
+        let mut nnz = 0usize;
         row_ptr.push(0);
         for idx in 0..n {
+            let mut mask = 1u8 << DIAG;
             if kind[idx] != NodeKind::Fixed {
                 let ijk = node_ijk(idx, dims);
-                for b in (0..3).rev() {
-                    if ijk[b] > 0 {
-                        entry_dir.push(2 * b as u8);
-                    }
-                }
-                entry_dir.push(DIAG);
                 for b in 0..3 {
+                    if ijk[b] > 0 {
+                        mask |= 1 << (2 * b);
+                    }
                     if ijk[b] + 1 < dims[b] {
-                        entry_dir.push(2 * b as u8 + 1);
+                        mask |= 1 << (2 * b + 1);
                     }
                 }
-            } else {
-                entry_dir.push(DIAG);
             }
-            row_ptr.push(entry_dir.len());
+            row_mask.push(mask);
+            nnz += mask.count_ones() as usize;
+            row_ptr.push(nnz);
         }
-        let nnz = entry_dir.len();
         let row_ptr: Vec<u32> = row_ptr
             .iter()
             .map(|&r| u32::try_from(r))
@@ -363,7 +374,7 @@ impl FaceSet {
             row_ptr,
             values: vec![0.0; nnz],
             column_offsets: column_offsets(strides),
-            entry_dir,
+            row_mask,
             entry_flux: Vec::new(),
         })
     }
@@ -864,9 +875,8 @@ impl FluidSolver {
         let columns = (0..n)
             .flat_map(|row| {
                 let (s, e) = (set.row_ptr[row] as usize, set.row_ptr[row + 1] as usize);
-                set.entry_dir[s..e]
-                    .iter()
-                    .map(move |&dir| column(&offsets, row, dir) as u32)
+                debug_assert_eq!(e - s, set.row_mask[row].count_ones() as usize);
+                row_dirs(set.row_mask[row]).map(move |dir| column(&offsets, row, dir) as u32)
             })
             .collect();
         let symbolic = SymbolicSparseRowMat::new_checked(n, n, set.row_ptr.clone(), None, columns);
@@ -1122,8 +1132,7 @@ impl FaceSet {
             let mut a_nb_sum = 0.0;
             let ijk = node_ijk(idx, self.dims);
             let mut diag_pos = start;
-            for pos in start..end {
-                let dir = self.entry_dir[pos];
+            for (pos, dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
                 if dir == DIAG {
                     diag_pos = pos;
                     continue;
@@ -1240,8 +1249,8 @@ impl FaceSet {
                 if blend > 0.0 {
                     let mut dc = 0.0;
                     let up = u[idx];
-                    for pos in this.row_ptr[idx] as usize..this.row_ptr[idx + 1] as usize {
-                        let dir = this.entry_dir[pos];
+                    let entries = this.row_ptr[idx] as usize..this.row_ptr[idx + 1] as usize;
+                    for (pos, dir) in entries.zip(row_dirs(this.row_mask[idx])) {
                         if dir != DIAG {
                             let nb = column(&this.column_offsets, idx, dir);
                             dc += this.entry_flux[pos] * (u[nb] - up);
@@ -1264,7 +1273,7 @@ impl FaceSet {
     /// each entry's column from its direction ([`column`]).
     fn apply(&self, x: &[f64], y: &mut [f64]) {
         let vals = &self.values;
-        let (rp, dirs, offsets) = (&self.row_ptr, &self.entry_dir, &self.column_offsets);
+        let (rp, masks, offsets) = (&self.row_ptr, &self.row_mask, &self.column_offsets);
         let [sx, sy, sz] = self.strides;
         for_chunks_mut(y, |off, yc| {
             for (t, yi) in yc.iter_mut().enumerate() {
@@ -1281,7 +1290,7 @@ impl FaceSet {
                     v += a[5] * x[row + sy];
                     v += a[6] * x[row + sz];
                 } else {
-                    for (a, &dir) in vals[s..e].iter().zip(&dirs[s..e]) {
+                    for (a, dir) in vals[s..e].iter().zip(row_dirs(masks[row])) {
                         v += a * x[column(offsets, row, dir)];
                     }
                 }

@@ -489,11 +489,12 @@ pub struct FluidSolver {
     geom: Geometry,
     pinned: bool,
     pressure: PressureSystem,
+    /// Mixture volume flow out of every cell (m³/s); negated in place as
+    /// the right-hand side of each pressure correction.
     div: Vec<f64>,
     /// Particle volume flow out of every cell at the end of the step (m³/s):
     /// the part of `div` the particle flux carries (drag-only velocity u*).
     particle_div: Vec<f64>,
-    rhs_p: Vec<f64>,
     p_corr: Vec<f64>,
 }
 
@@ -576,7 +577,6 @@ impl FluidSolver {
             pressure,
             div: vec![0.0; n],
             particle_div: vec![0.0; n],
-            rhs_p: vec![0.0; n],
             p_corr: vec![0.0; n],
         })
     }
@@ -801,12 +801,14 @@ impl FluidSolver {
         first_rhs_norm: &mut f64,
     ) -> SolveOutcome {
         self.divergence(views, state);
-        for (r, d) in self.rhs_p.iter_mut().zip(&self.div) {
-            *r = -d;
+        // The right-hand side −div, formed in `div` itself: nothing reads
+        // the divergence again before the next `divergence` rewrites it.
+        for d in self.div.iter_mut() {
+            *d = -*d;
         }
         self.p_corr.fill(0.0);
-        let control = correction_control(&self.settings.pressure, &self.rhs_p, first_rhs_norm);
-        let outcome = self.pressure.solve(&self.rhs_p, &mut self.p_corr, &control);
+        let control = correction_control(&self.settings.pressure, &self.div, first_rhs_norm);
+        let outcome = self.pressure.solve(&self.div, &mut self.p_corr, &control);
         if outcome.residual.is_finite() {
             for a in 0..3 {
                 let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);

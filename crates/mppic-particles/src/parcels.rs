@@ -360,7 +360,8 @@ pub fn cell_index_of(grid: &Grid, p: DVec3) -> usize {
 pub struct CellSort {
     cell_offsets: Vec<usize>,
     cell_of_parcel: Vec<u32>,
-    cursor: Vec<usize>,
+    /// Next free sorted slot of each cell (u32: at most 2³² parcels).
+    cursor: Vec<u32>,
     /// For each sorted slot, the parcel that goes there.
     source: Vec<u32>,
     /// One array of each element type, reused for every parcel array of
@@ -425,12 +426,13 @@ impl CellSort {
             self.cell_offsets[c + 1] += self.cell_offsets[c];
         }
         self.cursor.clear();
-        self.cursor.extend_from_slice(&self.cell_offsets[..cells]);
+        self.cursor
+            .extend(self.cell_offsets[..cells].iter().map(|&o| o as u32));
         self.source.resize(len, 0);
         for (i, &c) in self.cell_of_parcel.iter().enumerate() {
             let d = self.cursor[c as usize];
             self.cursor[c as usize] += 1;
-            self.source[d] = i as u32;
+            self.source[d as usize] = i as u32;
         }
         permute(
             &mut parcels.position,

@@ -120,20 +120,29 @@ fn export(recording: &Path, dir: &Path) -> ExitCode {
 }
 
 /// Bytes the step loop holds per parcel and per cell, from the arrays it
-/// keeps: the parcel arrays twice (the sort's scratch), the drag coefficient
-/// and move outcome per parcel; per cell the fluid state, the 21 face-node
-/// sums, θp, the pressure system and its multigrid (about 1.3× the fine
-/// level), the stress fields when a model is set. An estimate, not a
-/// measurement: `cargo xtask bench` reports the peak from the OS.
+/// keeps: per parcel its arrays, the sort's one scratch array per element
+/// type, its keys and slots, the drag coefficient and the move outcome; per
+/// cell the fluid state, the 21 face-node sums, θp, the three momentum face
+/// sets, the pressure system and its multigrid, the stress fields when a
+/// model is set. An estimate, not a measurement: `cargo xtask bench`
+/// reports the peak from the OS (186.8 MB above the bare process on problem
+/// B case 1 when this gives 179.6).
 fn memory_per_item(sim: &mppic_core::Simulation) -> (usize, usize) {
     // position, velocity (2 × 24), radius, count (2 × 8), species (2).
     let parcel_arrays = 24 + 24 + 8 + 8 + 2;
-    let per_parcel = 2 * parcel_arrays + 8 + 16 + 4;
-    // Face fields are counted once per cell per face set.
-    let fluid = 3 * 3 * 8 + 8; // velocity, pressure gradient, old velocity; pressure
+    let sort = 24 + 8 + 2 + 4 + 4; // scratch per type; cell key, source slot
+    let per_parcel = parcel_arrays + sort + 8 + 4; // drag, move outcome
+                                                   // Face fields are counted once per cell per face set.
+    let fluid = 3 * 8 + 3 * 8 + 8 + 3 * 8; // velocity, ∇p, pressure; face fluxes
     let coupling = 21 * 8;
-    let pressure = 8 * 8 + 6 * 8; // operator, vectors, multigrid share
-    let momentum = 3 * (7 * 8 + 7 * 8 + 6 * 8); // CSR values, indices, scratch
+    let volume_fraction = 2 * 8; // θp and θp before the step
+                                 // Per face: matrix values (7 × 8), row pointer, row mask, kind, adjacent
+                                 // cells (2 × 4), seven per-step arrays, six BiCGSTAB vectors.
+    let momentum = 3 * (7 * 8 + 4 + 1 + 1 + 8 + 7 * 8 + 6 * 8);
+    // Operator (4 × 8), CG vectors (4 × 8), divergence, particle divergence,
+    // correction (3 × 8), the multigrid's finest level (1/diag, residual)
+    // and its coarser levels (about 1/8 of the fine cost each, summed).
+    let pressure = 4 * 8 + 4 * 8 + 3 * 8 + 2 * 8 + 16;
     let stress = if sim.case().stress.is_some() {
         8 + 3 * 8 + 8 + 6 * 8
     } else {
@@ -141,7 +150,7 @@ fn memory_per_item(sim: &mppic_core::Simulation) -> (usize, usize) {
     };
     (
         per_parcel,
-        fluid + coupling + pressure + momentum + stress + 8,
+        fluid + coupling + volume_fraction + momentum + pressure + stress,
     )
 }
 

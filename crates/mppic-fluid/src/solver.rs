@@ -39,11 +39,35 @@ fn column(offsets: &[isize; 7], row: usize, dir: u8) -> usize {
 /// (directions 2·axis + upper, and [`DIAG`]).
 const ROW_ORDER: [u8; 7] = [4, 2, 0, DIAG, 1, 3, 5];
 
+/// For every row mask (bit `d` set when direction `d` is stored), the
+/// directions of the row's entries in stored order (unused slots `DIAG`):
+/// a 1 KB table, so that a short row reads its directions as it read them
+/// when each entry stored its own.
+const DIRS_OF_MASK: [[u8; 7]; 128] = {
+    let mut table = [[DIAG; 7]; 128];
+    let mut mask = 0;
+    while mask < 128 {
+        let mut n = 0;
+        let mut q = 0;
+        while q < 7 {
+            let d = ROW_ORDER[q];
+            if mask & (1 << d) != 0 {
+                table[mask][n] = d;
+                n += 1;
+            }
+            q += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
 /// The directions of a row's stored entries, in stored order, from the
-/// row's mask (bit `d` set when direction `d` is stored).
+/// row's mask (bit `d` set when direction `d` is stored); zip with the
+/// row's entries.
 #[inline]
-fn row_dirs(mask: u8) -> impl Iterator<Item = u8> {
-    ROW_ORDER.into_iter().filter(move |&d| mask & (1 << d) != 0)
+fn row_dirs(mask: u8) -> &'static [u8; 7] {
+    &DIRS_OF_MASK[(mask & 0x7f) as usize]
 }
 
 /// The column offsets of the seven directions of a set with `strides`.
@@ -878,7 +902,9 @@ impl FluidSolver {
             .flat_map(|row| {
                 let (s, e) = (set.row_ptr[row] as usize, set.row_ptr[row + 1] as usize);
                 debug_assert_eq!(e - s, set.row_mask[row].count_ones() as usize);
-                row_dirs(set.row_mask[row]).map(move |dir| column(&offsets, row, dir) as u32)
+                row_dirs(set.row_mask[row])[..e - s]
+                    .iter()
+                    .map(move |&dir| column(&offsets, row, dir) as u32)
             })
             .collect();
         let symbolic = SymbolicSparseRowMat::new_checked(n, n, set.row_ptr.clone(), None, columns);
@@ -1134,7 +1160,7 @@ impl FaceSet {
             let mut a_nb_sum = 0.0;
             let ijk = node_ijk(idx, self.dims);
             let mut diag_pos = start;
-            for (pos, dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
+            for (pos, &dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
                 if dir == DIAG {
                     diag_pos = pos;
                     continue;
@@ -1252,7 +1278,7 @@ impl FaceSet {
                     let mut dc = 0.0;
                     let up = u[idx];
                     let entries = this.row_ptr[idx] as usize..this.row_ptr[idx + 1] as usize;
-                    for (pos, dir) in entries.zip(row_dirs(this.row_mask[idx])) {
+                    for (pos, &dir) in entries.zip(row_dirs(this.row_mask[idx])) {
                         if dir != DIAG {
                             let nb = column(&this.column_offsets, idx, dir);
                             dc += this.entry_flux[pos] * (u[nb] - up);
@@ -1292,7 +1318,7 @@ impl FaceSet {
                     v += a[5] * x[row + sy];
                     v += a[6] * x[row + sz];
                 } else {
-                    for (a, dir) in vals[s..e].iter().zip(row_dirs(masks[row])) {
+                    for (a, &dir) in vals[s..e].iter().zip(row_dirs(masks[row])) {
                         v += a * x[column(offsets, row, dir)];
                     }
                 }

@@ -576,8 +576,14 @@ impl Simulation {
             parcels: self.parcels.clone(),
             fluid: self.fluid_state.clone(),
             ledger: self.ledger,
-            injectors: self.injectors.iter().map(|i| i.state()).collect(),
+            injectors: self.injector_states(),
         }
+    }
+
+    /// Each inlet feed's carried volume and generator state (what a
+    /// [`Snapshot`] holds of them).
+    pub fn injector_states(&self) -> Vec<InjectorState> {
+        self.injectors.iter().map(|i| i.state()).collect()
     }
 
     /// Continue from a [`Snapshot`] of a simulation of the same case.

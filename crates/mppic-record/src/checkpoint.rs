@@ -22,7 +22,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
-use std::io::Write;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -149,14 +149,6 @@ pub enum ArrayData {
 }
 
 impl ArrayData {
-    fn tag(&self) -> u8 {
-        match self {
-            ArrayData::F64(_) => 1,
-            ArrayData::U16(_) => 2,
-            ArrayData::U64(_) => 3,
-        }
-    }
-
     /// Number of elements.
     pub fn len(&self) -> usize {
         match self {
@@ -170,6 +162,164 @@ impl ArrayData {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+impl ArrayData {
+    /// The array, borrowed (for [`write_checkpoint_arrays`]).
+    pub fn view(&self) -> ArrayRef<'_> {
+        match self {
+            ArrayData::F64(v) => ArrayRef::F64(v),
+            ArrayData::U16(v) => ArrayRef::U16(v),
+            ArrayData::U64(v) => ArrayRef::U64(v),
+        }
+    }
+}
+
+/// One named array to write, borrowed from whoever holds it, so that a
+/// checkpoint of a large state is written without a copy of it
+/// ([`write_checkpoint_arrays`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ArrayRef<'a> {
+    /// 64-bit floats.
+    F64(&'a [f64]),
+    /// 16-bit unsigned integers.
+    U16(&'a [u16]),
+    /// 64-bit unsigned integers.
+    U64(&'a [u64]),
+}
+
+impl ArrayRef<'_> {
+    fn tag(&self) -> u8 {
+        match self {
+            ArrayRef::F64(_) => 1,
+            ArrayRef::U16(_) => 2,
+            ArrayRef::U64(_) => 3,
+        }
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        match self {
+            ArrayRef::F64(v) => v.len(),
+            ArrayRef::U16(v) => v.len(),
+            ArrayRef::U64(v) => v.len(),
+        }
+    }
+
+    /// Whether there are no elements.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn byte_len(&self) -> usize {
+        match self {
+            ArrayRef::F64(v) => 8 * v.len(),
+            ArrayRef::U16(v) => 2 * v.len(),
+            ArrayRef::U64(v) => 8 * v.len(),
+        }
+    }
+
+    /// An owned copy.
+    pub fn to_data(&self) -> ArrayData {
+        match self {
+            ArrayRef::F64(v) => ArrayData::F64(v.to_vec()),
+            ArrayRef::U16(v) => ArrayData::U16(v.to_vec()),
+            ArrayRef::U64(v) => ArrayData::U64(v.to_vec()),
+        }
+    }
+
+    /// The elements as little-endian bytes, a block at a time, into `w`.
+    fn write_le(&self, w: &mut impl Write) -> std::io::Result<()> {
+        fn blocks<T: Copy, const N: usize>(
+            values: &[T],
+            w: &mut impl Write,
+            le: impl Fn(T) -> [u8; N],
+        ) -> std::io::Result<()> {
+            let mut buf = [0u8; 8192];
+            for chunk in values.chunks(8192 / N) {
+                for (out, &v) in buf.chunks_exact_mut(N).zip(chunk) {
+                    out.copy_from_slice(&le(v));
+                }
+                w.write_all(&buf[..N * chunk.len()])?;
+            }
+            Ok(())
+        }
+        match self {
+            ArrayRef::F64(v) => blocks(v, w, f64::to_le_bytes),
+            ArrayRef::U16(v) => blocks(v, w, u16::to_le_bytes),
+            ArrayRef::U64(v) => blocks(v, w, u64::to_le_bytes),
+        }
+    }
+}
+
+/// A `Write` that keeps the CRC-32 of everything written through it.
+struct Crc<W> {
+    inner: W,
+    hasher: crc32fast::Hasher,
+}
+
+impl<W: Write> Write for Crc<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.hasher.update(&buf[..n]);
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// The bytes of a checkpoint file for `header` (as JSON) and `arrays`
+/// (in name order), streamed into `w`: the one writer of the format, used
+/// by [`Checkpoint::to_bytes`] and [`write_checkpoint_arrays`] alike.
+fn write_file<W: Write>(
+    w: W,
+    header: &[u8],
+    arrays: &BTreeMap<&str, ArrayRef<'_>>,
+) -> Result<W, CheckpointError> {
+    let mut total = FIXED + header.len() + 8 + TRAILER;
+    for (name, a) in arrays {
+        u32::try_from(name.len()).map_err(|_| CheckpointError::BadName(name.to_string()))?;
+        total += 4 + name.len() + 1 + 8 + a.byte_len();
+    }
+    let io = |source| CheckpointError::Io {
+        path: PathBuf::new(),
+        source,
+    };
+    let mut w = Crc {
+        inner: w,
+        hasher: crc32fast::Hasher::new(),
+    };
+    w.write_all(MAGIC).map_err(io)?;
+    w.write_all(&CHECKPOINT_VERSION.to_le_bytes()).map_err(io)?;
+    w.write_all(&0u32.to_le_bytes()).map_err(io)?;
+    w.write_all(&(total as u64).to_le_bytes()).map_err(io)?;
+    w.write_all(&(header.len() as u64).to_le_bytes())
+        .map_err(io)?;
+    w.write_all(header).map_err(io)?;
+    w.write_all(&(arrays.len() as u64).to_le_bytes())
+        .map_err(io)?;
+    for (name, a) in arrays {
+        w.write_all(&(name.len() as u32).to_le_bytes())
+            .map_err(io)?;
+        w.write_all(name.as_bytes()).map_err(io)?;
+        w.write_all(&[a.tag()]).map_err(io)?;
+        w.write_all(&(a.len() as u64).to_le_bytes()).map_err(io)?;
+        a.write_le(&mut w).map_err(io)?;
+    }
+    let Crc { mut inner, hasher } = w;
+    inner
+        .write_all(&hasher.finalize().to_le_bytes())
+        .map_err(io)?;
+    inner.write_all(END_MAGIC).map_err(io)?;
+    Ok(inner)
+}
+
+fn header_json(header: &CheckpointHeader) -> Result<Vec<u8>, CheckpointError> {
+    serde_json::to_vec(header).map_err(|e| CheckpointError::Malformed {
+        path: PathBuf::new(),
+        reason: format!("header: {e}"),
+    })
 }
 
 /// A checkpoint: a header and named arrays (kept sorted by name).
@@ -221,38 +371,20 @@ impl Checkpoint {
 
     /// The checkpoint as the bytes of a checkpoint file.
     pub fn to_bytes(&self) -> Result<Vec<u8>, CheckpointError> {
-        let header = serde_json::to_vec(&self.header).map_err(|e| CheckpointError::Malformed {
-            path: PathBuf::new(),
-            reason: format!("header: {e}"),
-        })?;
-        let data: usize = self.arrays.values().map(|a| 8 * a.len()).sum();
-        let mut b = Vec::with_capacity(FIXED + header.len() + data + 64 * self.arrays.len() + 32);
-        b.extend_from_slice(MAGIC);
-        b.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
-        b.extend_from_slice(&0u32.to_le_bytes());
-        b.extend_from_slice(&0u64.to_le_bytes()); // total length, patched below
-        b.extend_from_slice(&(header.len() as u64).to_le_bytes());
-        b.extend_from_slice(&header);
-        b.extend_from_slice(&(self.arrays.len() as u64).to_le_bytes());
-        for (name, a) in &self.arrays {
-            let len =
-                u32::try_from(name.len()).map_err(|_| CheckpointError::BadName(name.clone()))?;
-            b.extend_from_slice(&len.to_le_bytes());
-            b.extend_from_slice(name.as_bytes());
-            b.push(a.tag());
-            b.extend_from_slice(&(a.len() as u64).to_le_bytes());
-            match a {
-                ArrayData::F64(v) => v.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes())),
-                ArrayData::U16(v) => v.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes())),
-                ArrayData::U64(v) => v.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes())),
-            }
-        }
-        let total = (b.len() + TRAILER) as u64;
-        b[16..24].copy_from_slice(&total.to_le_bytes());
-        let crc = crc32fast::hash(&b);
-        b.extend_from_slice(&crc.to_le_bytes());
-        b.extend_from_slice(END_MAGIC);
-        Ok(b)
+        let header = header_json(&self.header)?;
+        let arrays = self
+            .arrays
+            .iter()
+            .map(|(n, a)| (n.as_str(), a.view()))
+            .collect();
+        let size = FIXED
+            + header.len()
+            + self
+                .arrays
+                .values()
+                .map(|a| 8 * a.len() + 64)
+                .sum::<usize>();
+        write_file(Vec::with_capacity(size + TRAILER), &header, &arrays)
     }
 
     /// Parses and validates the bytes of a checkpoint file; `path` only names
@@ -384,19 +516,39 @@ impl<'a> Cursor<'a> {
 /// Name prefix of the temporary file [`write_checkpoint`] writes first.
 pub const TEMP_PREFIX: &str = ".tmp-";
 
-/// Writes `checkpoint` to `path` atomically: a temporary file
-/// (`.tmp-<name>-<pid>` in the same folder) is written and fsynced, renamed
-/// over `path`, and the folder is fsynced.
+/// Writes `checkpoint` to `path` atomically ([`write_checkpoint_arrays`]).
 pub fn write_checkpoint(
     path: impl AsRef<Path>,
     checkpoint: &Checkpoint,
+) -> Result<(), CheckpointError> {
+    write_checkpoint_arrays(
+        path,
+        &checkpoint.header,
+        checkpoint
+            .arrays
+            .iter()
+            .map(|(n, a)| (n.as_str(), a.view())),
+    )
+}
+
+/// Writes a checkpoint of `header` and the borrowed `arrays` (a later
+/// array of the same name replaces an earlier one; the file holds them in
+/// name order) to `path` atomically, streaming them: no copy of the arrays
+/// is made, so writing needs a buffer of 1 MB beyond the state itself. A
+/// temporary file (`.tmp-<name>-<pid>` in the same folder) is written and
+/// fsynced, renamed over `path`, and the folder is fsynced.
+pub fn write_checkpoint_arrays<'a>(
+    path: impl AsRef<Path>,
+    header: &CheckpointHeader,
+    arrays: impl IntoIterator<Item = (&'a str, ArrayRef<'a>)>,
 ) -> Result<(), CheckpointError> {
     let path = path.as_ref();
     let io = |p: &Path| {
         let p = p.to_path_buf();
         move |source| CheckpointError::Io { path: p, source }
     };
-    let bytes = checkpoint.to_bytes()?;
+    let header = header_json(header)?;
+    let arrays: BTreeMap<&str, ArrayRef<'a>> = arrays.into_iter().collect();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -411,13 +563,22 @@ pub fn write_checkpoint(
         .into_owned();
     let tmp = dir.join(format!("{TEMP_PREFIX}{name}-{}", std::process::id()));
     let result = (|| {
-        let mut f = OpenOptions::new()
+        let f = OpenOptions::new()
             .write(true)
             .create(true)
             .truncate(true)
             .open(&tmp)
             .map_err(io(&tmp))?;
-        f.write_all(&bytes).map_err(io(&tmp))?;
+        let named = |e: CheckpointError| match e {
+            CheckpointError::Io { source, .. } => CheckpointError::Io {
+                path: tmp.clone(),
+                source,
+            },
+            other => other,
+        };
+        let w =
+            write_file(BufWriter::with_capacity(1 << 20, f), &header, &arrays).map_err(named)?;
+        let f = w.into_inner().map_err(|e| io(&tmp)(e.into_error()))?;
         f.sync_all().map_err(io(&tmp))?;
         drop(f);
         std::fs::rename(&tmp, path).map_err(io(path))?;

@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use mppic_record::checkpoint::{
-    case_hash, checkpoint_path, latest_checkpoint, read_checkpoint, write_checkpoint, ArrayData,
-    Checkpoint, CheckpointError, CheckpointHeader,
+    case_hash, checkpoint_path, latest_checkpoint, read_checkpoint, write_checkpoint,
+    write_checkpoint_arrays, ArrayData, ArrayRef, Checkpoint, CheckpointError, CheckpointHeader,
 };
 
 fn sample(step: u64) -> Checkpoint {
@@ -184,4 +184,25 @@ fn a_leftover_temp_file_does_not_shadow_the_last_good_checkpoint() {
 fn case_hash_is_stable() {
     assert_eq!(case_hash(""), "fnv1a64:cbf29ce484222325");
     assert_ne!(case_hash("a"), case_hash("b"));
+}
+
+/// Borrowed arrays, given in any order and streamed to the file, make the
+/// same bytes as the owned checkpoint (arrays in name order; a later array
+/// of the same name replaces an earlier one, as `insert` does).
+#[test]
+fn streamed_arrays_write_the_same_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = sample(7);
+    let mut arrays: Vec<(&str, ArrayRef<'_>)> = c
+        .arrays
+        .iter()
+        .rev()
+        .map(|(n, a)| (n.as_str(), a.view()))
+        .collect();
+    let stale = [1.0, 2.0];
+    arrays.insert(0, ("tricky", ArrayRef::F64(&stale)));
+    let path = dir.path().join("streamed.ckpt");
+    write_checkpoint_arrays(&path, &c.header, arrays).unwrap();
+    assert_eq!(std::fs::read(&path).unwrap(), c.to_bytes().unwrap());
+    bits_equal(&read_checkpoint(&path).unwrap(), &c);
 }

@@ -10,7 +10,7 @@ use mppic_grid::{CellField, FaceFields, Field, Location};
 use mppic_particles::injection::InjectorState;
 use mppic_particles::Parcels;
 use mppic_record::checkpoint::{
-    case_hash, checkpoint_path, read_checkpoint, write_checkpoint, ArrayData, Checkpoint,
+    case_hash, checkpoint_path, read_checkpoint, write_checkpoint_arrays, ArrayRef, Checkpoint,
     CheckpointError, CheckpointHeader,
 };
 
@@ -48,76 +48,115 @@ pub enum RestartError {
     },
 }
 
-fn vec3s(v: &[DVec3]) -> Vec<f64> {
-    v.iter().flat_map(|x| x.to_array()).collect()
+/// Vectors as their components, x0 y0 z0 x1 …, borrowed (`DVec3` is three
+/// `f64` with no padding).
+fn components(v: &[DVec3]) -> &[f64] {
+    bytemuck::cast_slice(v)
 }
 
-fn faces(c: &mut Checkpoint, prefix: &str, f: &FaceFields) {
-    c.insert(
-        format!("{prefix}_x"),
-        ArrayData::F64(f.x.as_slice().to_vec()),
-    );
-    c.insert(
-        format!("{prefix}_y"),
-        ArrayData::F64(f.y.as_slice().to_vec()),
-    );
-    c.insert(
-        format!("{prefix}_z"),
-        ArrayData::F64(f.z.as_slice().to_vec()),
-    );
+/// The simulation's present state as the named arrays of a checkpoint: the
+/// large ones borrowed from the simulation, the few small ones (mass
+/// ledger, inlet feeds) held here.
+struct StateArrays<'a> {
+    sim: &'a Simulation,
+    ledger: [f64; 4],
+    injector_f64: Vec<f64>,
+    injector_u64: Vec<u64>,
 }
 
-/// The checkpoint of the simulation's present state, for the case `case_text`.
-pub fn to_checkpoint(sim: &Simulation, case_text: &str) -> Checkpoint {
-    let s = sim.snapshot();
-    let mut c = Checkpoint::new(CheckpointHeader {
-        step: s.step,
-        time: s.time,
-        rng_state: Vec::new(),
-        case_hash: case_hash(case_text),
-        extra: serde_json::json!({ "parcels": s.parcels.len(), "injectors": s.injectors.len() }),
-    });
-    let p = &s.parcels;
-    c.insert("parcel_position", ArrayData::F64(vec3s(&p.position)));
-    c.insert("parcel_velocity", ArrayData::F64(vec3s(&p.velocity)));
-    c.insert("parcel_radius", ArrayData::F64(p.radius.clone()));
-    c.insert("parcel_count", ArrayData::F64(p.count.clone()));
-    c.insert("parcel_species", ArrayData::U16(p.species.clone()));
-    faces(&mut c, "fluid_velocity", &s.fluid.velocity);
-    faces(&mut c, "pressure_gradient", &s.fluid.pressure_gradient);
-    c.insert(
-        "pressure",
-        ArrayData::F64(s.fluid.pressure.as_slice().to_vec()),
-    );
-    let l = &s.ledger;
-    c.insert(
-        "mass_ledger",
-        ArrayData::F64(vec![l.inside, l.inflow, l.outflow, l.initial]),
-    );
-    let mut inj_f = Vec::new();
-    let mut inj_u = Vec::new();
-    for i in &s.injectors {
-        inj_f.extend([i.carry, i.next_radius]);
-        inj_u.extend(
-            i.seed
-                .chunks_exact(8)
-                .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes"))),
-        );
-        inj_u.extend([i.stream, i.word_pos as u64, (i.word_pos >> 64) as u64]);
+impl<'a> StateArrays<'a> {
+    fn new(sim: &'a Simulation) -> Self {
+        let l = sim.ledger();
+        let mut injector_f64 = Vec::new();
+        let mut injector_u64 = Vec::new();
+        for i in sim.injector_states() {
+            injector_f64.extend([i.carry, i.next_radius]);
+            injector_u64.extend(
+                i.seed
+                    .chunks_exact(8)
+                    .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes"))),
+            );
+            injector_u64.extend([i.stream, i.word_pos as u64, (i.word_pos >> 64) as u64]);
+        }
+        Self {
+            sim,
+            ledger: [l.inside, l.inflow, l.outflow, l.initial],
+            injector_f64,
+            injector_u64,
+        }
     }
-    c.insert("injector_f64", ArrayData::F64(inj_f));
-    c.insert("injector_u64", ArrayData::U64(inj_u));
+
+    fn header(&self, case_text: &str) -> CheckpointHeader {
+        CheckpointHeader {
+            step: self.sim.step_count(),
+            time: self.sim.time(),
+            rng_state: Vec::new(),
+            case_hash: case_hash(case_text),
+            extra: serde_json::json!({
+                "parcels": self.sim.parcels().len(),
+                "injectors": self.injector_f64.len() / 2,
+            }),
+        }
+    }
+
+    fn arrays(&self) -> Vec<(String, ArrayRef<'_>)> {
+        let p = self.sim.parcels();
+        let fluid = self.sim.fluid();
+        let mut a = vec![
+            (
+                "parcel_position".into(),
+                ArrayRef::F64(components(&p.position)),
+            ),
+            (
+                "parcel_velocity".into(),
+                ArrayRef::F64(components(&p.velocity)),
+            ),
+            ("parcel_radius".into(), ArrayRef::F64(&p.radius)),
+            ("parcel_count".into(), ArrayRef::F64(&p.count)),
+            ("parcel_species".into(), ArrayRef::U16(&p.species)),
+            ("pressure".into(), ArrayRef::F64(fluid.pressure.as_slice())),
+            ("mass_ledger".into(), ArrayRef::F64(&self.ledger)),
+            ("injector_f64".into(), ArrayRef::F64(&self.injector_f64)),
+            ("injector_u64".into(), ArrayRef::U64(&self.injector_u64)),
+        ];
+        for (prefix, f) in [
+            ("fluid_velocity", &fluid.velocity),
+            ("pressure_gradient", &fluid.pressure_gradient),
+        ] {
+            a.push((format!("{prefix}_x"), ArrayRef::F64(f.x.as_slice())));
+            a.push((format!("{prefix}_y"), ArrayRef::F64(f.y.as_slice())));
+            a.push((format!("{prefix}_z"), ArrayRef::F64(f.z.as_slice())));
+        }
+        a
+    }
+}
+
+/// The checkpoint of the simulation's present state, for the case
+/// `case_text` (an owned copy; [`write`] streams the state instead).
+pub fn to_checkpoint(sim: &Simulation, case_text: &str) -> Checkpoint {
+    let state = StateArrays::new(sim);
+    let mut c = Checkpoint::new(state.header(case_text));
+    for (name, array) in state.arrays() {
+        c.insert(name, array.to_data());
+    }
     c
 }
 
-/// Write the present state to `dir/checkpoint-<step>.ckpt` atomically.
+/// Write the present state to `dir/checkpoint-<step>.ckpt` atomically,
+/// streaming the arrays from the simulation (no copy of the state).
 pub fn write(sim: &Simulation, case_text: &str, dir: &Path) -> Result<PathBuf, CheckpointError> {
     std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Io {
         path: dir.to_path_buf(),
         source,
     })?;
     let path = checkpoint_path(dir, sim.step_count());
-    write_checkpoint(&path, &to_checkpoint(sim, case_text))?;
+    let state = StateArrays::new(sim);
+    let arrays = state.arrays();
+    write_checkpoint_arrays(
+        &path,
+        &state.header(case_text),
+        arrays.iter().map(|(name, array)| (name.as_str(), *array)),
+    )?;
     Ok(path)
 }
 

@@ -7,6 +7,19 @@ use mppic_grid::{Axis, Field, Grid, Location, XFace, YFace, ZFace};
 
 use crate::FluidError;
 
+/// The seven sums' names, in [`FaceCoupling`]'s field order, which is also
+/// [`PackedCoupling`]'s order within a node (the four hat sums, then the
+/// three flux sums); errors name a sum by these.
+const SUM_NAMES: [&str; 7] = [
+    "drag",
+    "pressure_volume",
+    "source",
+    "particle_volume",
+    "flux_drag",
+    "flux_pressure",
+    "flux_explicit",
+];
+
 /// The face-node sums of one face set from the particles (integrated over
 /// the node's control volume, see `docs/interfaces.md`). All zero = no
 /// particles.
@@ -74,16 +87,16 @@ impl<L: Location> FaceCoupling<L> {
     }
 
     pub(crate) fn check(&self, name: &'static str, dims: [usize; 3]) -> Result<(), FluidError> {
-        let fields: [(&'static str, &Field<L>); 7] = [
-            ("drag", &self.drag),
-            ("pressure_volume", &self.pressure_volume),
-            ("source", &self.source),
-            ("particle_volume", &self.particle_volume),
-            ("flux_drag", &self.flux_drag),
-            ("flux_pressure", &self.flux_pressure),
-            ("flux_explicit", &self.flux_explicit),
+        let fields = [
+            &self.drag,
+            &self.pressure_volume,
+            &self.source,
+            &self.particle_volume,
+            &self.flux_drag,
+            &self.flux_pressure,
+            &self.flux_explicit,
         ];
-        for (field, f) in fields {
+        for (field, f) in SUM_NAMES.into_iter().zip(fields) {
             if f.dims() != dims {
                 return Err(FluidError::Shape {
                     what: name,
@@ -269,12 +282,9 @@ impl PackedCoupling {
                 got: self.dims[axis],
             });
         }
-        const HAT_NAMES: [&str; 4] = ["drag", "pressure_volume", "source", "particle_volume"];
-        const FLUX_NAMES: [&str; 3] = ["flux_drag", "flux_pressure", "flux_explicit"];
-        let rows: [(&[f64], &[&'static str]); 2] = [
-            (&self.hat[axis], &HAT_NAMES),
-            (&self.flux[axis], &FLUX_NAMES),
-        ];
+        let (hat_names, flux_names) = SUM_NAMES.split_at(Self::HAT);
+        let rows: [(&[f64], &[&'static str]); 2] =
+            [(&self.hat[axis], hat_names), (&self.flux[axis], flux_names)];
         for (values, names) in rows {
             if let Some(j) = values.iter().position(|v| !v.is_finite()) {
                 let (node, q) = (j / names.len(), j % names.len());

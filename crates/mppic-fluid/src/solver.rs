@@ -133,11 +133,17 @@ impl BoundaryTable {
         &mut self.nodes[s]
     }
 
+    /// The boundary node at `ijk` (only for nodes that are not `Interior`).
+    #[inline]
+    fn at(&self, ijk: [usize; 3]) -> &BoundaryNode {
+        &self.nodes[self.slot(ijk)]
+    }
+
     /// The boundary node with linear node index `idx` (only for nodes that
     /// are not `Interior`).
     #[inline]
     fn of(&self, idx: usize) -> &BoundaryNode {
-        &self.nodes[self.slot(node_ijk(idx, self.dims))]
+        self.at(node_ijk(idx, self.dims))
     }
 }
 
@@ -1202,11 +1208,15 @@ impl FaceSet {
             // expansion from the reservoir) instead of accelerating without
             // bound. Pressure openings keep the zero-gradient outside
             // velocity (a static ambient pressure).
-            if self.kind[idx] == NodeKind::Pressure && self.boundary.of(idx).reservoir {
-                let outward = if ijk[a] == 0 { -1.0 } else { 1.0 };
-                let inflow = -outward * u_old[idx];
-                if inflow > 0.0 {
-                    a_p += rho * th * self.area * self.open(idx) * inflow;
+            if self.kind[idx] == NodeKind::Pressure {
+                // ijk is at hand: no second conversion from idx.
+                let node = self.boundary.at(ijk);
+                if node.reservoir {
+                    let outward = if ijk[a] == 0 { -1.0 } else { 1.0 };
+                    let inflow = -outward * u_old[idx];
+                    if inflow > 0.0 {
+                        a_p += rho * th * self.area * node.open * inflow;
+                    }
                 }
             }
             self.values[diag_pos] = a_p;

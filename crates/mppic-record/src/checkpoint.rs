@@ -151,11 +151,7 @@ pub enum ArrayData {
 impl ArrayData {
     /// Number of elements.
     pub fn len(&self) -> usize {
-        match self {
-            ArrayData::F64(v) => v.len(),
-            ArrayData::U16(v) => v.len(),
-            ArrayData::U64(v) => v.len(),
-        }
+        self.view().len()
     }
 
     /// Whether there are no elements.

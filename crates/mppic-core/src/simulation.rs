@@ -47,10 +47,10 @@ use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, P
 use mppic_particles::relief::{OverpackRelief, ReliefField};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
 use mppic_particles::update::{
-    drag_velocity, split_from_drag_velocity, update_velocity_split, ContactReaction, Gathered,
-    MeanVelocity, ParcelProperties, StepConstants, StressStage,
+    drag_velocity, split_block, update_block, ContactReaction, Gathered, MeanVelocity,
+    ParcelProperties, StepConstants, StressStage,
 };
-use mppic_particles::walls::{move_parcel, MoveOutcome, WallReflection};
+use mppic_particles::walls::{move_block, MoveOutcome, WallReflection};
 use mppic_particles::{CellSort, DragInputs, DragLaw, DragModel, Parcels, Species, StressModel};
 use rayon::prelude::*;
 
@@ -1050,93 +1050,122 @@ impl Simulation {
             .for_each(|(c, (((pos, vel), out), book))| {
                 let mut impulse = ParticleForces::default();
                 book.reactions.clear();
-                for i in 0..pos.len() {
-                    let n = c * CHUNK + i;
-                    let st = interp.stencil(pos[i]);
-                    let known = predicted.map(|tilde| tilde[n]);
-                    let mut gathered = match known {
-                        Some(_) => Gathered::default(),
-                        None => {
-                            let [fluid_velocity, pressure_gradient] = gather_faces_many(
-                                interp,
-                                &st,
-                                [&fluid.velocity, &fluid.pressure_gradient],
-                            );
-                            Gathered {
-                                fluid_velocity,
-                                pressure_gradient,
-                                ..Gathered::default()
+                // Blocks of DRAG_LANES parcels: gather each parcel's values,
+                // then the split update and the move in SIMD lanes (a short
+                // block repeats its last parcel), then each parcel's books
+                // in parcel order.
+                let blocks = pos
+                    .chunks_mut(DRAG_LANES)
+                    .zip(vel.chunks_mut(DRAG_LANES))
+                    .zip(out.chunks_mut(DRAG_LANES));
+                for (b, ((pos, vel), out)) in blocks.enumerate() {
+                    let first = c * CHUNK + b * DRAG_LANES;
+                    let len = pos.len();
+                    let lane = |l: usize| l.min(len - 1);
+                    let mut gathered = [Gathered::default(); DRAG_LANES];
+                    let mut start = [DVec3::ZERO; DRAG_LANES];
+                    for (l, g) in gathered.iter_mut().enumerate() {
+                        let (i, n) = (lane(l), first + lane(l));
+                        let st = interp.stencil(pos[i]);
+                        match predicted {
+                            Some(tilde) => start[l] = tilde[n],
+                            None => {
+                                let [fluid_velocity, pressure_gradient] = gather_faces_many(
+                                    interp,
+                                    &st,
+                                    [&fluid.velocity, &fluid.pressure_gradient],
+                                );
+                                g.fluid_velocity = fluid_velocity;
+                                g.pressure_gradient = pressure_gradient;
+                                start[l] = vel[i];
                             }
                         }
-                    };
-                    let stage = stress.map(|s| {
-                        gathered.stress_gradient = gather_faces(interp, &st, &s.gradient);
-                        gathered.volume_fraction = gather(interp, OperatorSet::Cell, &st, theta);
-                        if let Some(mean) = &s.mean {
-                            gathered.mean_velocity = gather_faces(interp, &st, &mean.velocity);
+                        if let Some(s) = stress {
+                            g.stress_gradient = gather_faces(interp, &st, &s.gradient);
+                            g.volume_fraction = gather(interp, OperatorSet::Cell, &st, theta);
+                            if let Some(mean) = &s.mean {
+                                g.mean_velocity = gather_faces(interp, &st, &mean.velocity);
+                            }
+                            if let Some(load) = &s.contact_load {
+                                g.contact_load = load.at(cell_index_of(grid, pos[i]));
+                            }
                         }
-                        if let Some(load) = &s.contact_load {
-                            gathered.contact_load = load.at(cell_index_of(grid, pos[i]));
-                        }
-                        &s.stage
-                    });
-                    let parcel = ParcelProperties {
-                        density: species[kind[n] as usize].density,
-                        radius: radius[n],
-                    };
-                    let split = match known {
-                        Some(u_tilde) => split_from_drag_velocity(
-                            u_tilde, parcel, drag[n], &gathered, &step, stage,
-                        ),
-                        None => {
-                            update_velocity_split(vel[i], parcel, drag[n], &gathered, &step, stage)
-                        }
-                    };
-                    let u = split.velocity;
-                    let (x, v, outcome) = move_parcel(grid, boundary, walls, pos[i], u, dt);
-                    let mass = parcel.density * count[n] * particle_volume(radius[n]);
-                    impulse.fluid += mass * (split.drag_velocity - vel[i] - dt * step.gravity);
-                    // Friction is the push of the boundary the bed rests on.
-                    impulse.stress += mass * (u - split.drag_velocity - split.friction);
-                    impulse.walls += mass * split.friction;
-                    if !matches!(outcome, MoveOutcome::Left { .. }) {
-                        impulse.walls += mass * (v - u);
                     }
-                    if react && split.contact != DVec3::ZERO {
-                        // The reaction goes one cell toward rising τ (the
-                        // dense side); past the box the boundary takes it.
-                        let home_cell = cell_index_of(grid, pos[i]);
-                        let home = grid.cell_ijk(home_cell);
-                        let grad = gathered.stress_gradient.to_array();
-                        for (a, (&j, &g)) in split.contact.to_array().iter().zip(&grad).enumerate()
-                        {
-                            if j == 0.0 {
-                                continue;
-                            }
-                            let target = grid.neighbour(home, Axis::ALL[a], g > 0.0);
-                            if target.is_none() {
-                                impulse.walls[a] += mass * j;
-                                impulse.stress[a] -= mass * j;
-                                if !mark_boundary {
+                    let parcel: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|l| {
+                        let n = first + lane(l);
+                        ParcelProperties {
+                            density: species[kind[n] as usize].density,
+                            radius: radius[n],
+                        }
+                    });
+                    let d: [f64; DRAG_LANES] = std::array::from_fn(|l| drag[first + lane(l)]);
+                    let stage = stress.map(|s| &s.stage);
+                    let split = match predicted {
+                        Some(_) => split_block(&start, &parcel, &d, &gathered, &step, stage),
+                        None => update_block(&start, &parcel, &d, &gathered, &step, stage),
+                    };
+                    let mut x = [DVec3::ZERO; DRAG_LANES];
+                    x[..len].copy_from_slice(pos);
+                    let mut v: [DVec3; DRAG_LANES] = std::array::from_fn(|l| split[l].velocity);
+                    let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
+                    move_block(
+                        grid,
+                        boundary,
+                        walls,
+                        &mut x[..len],
+                        &mut v[..len],
+                        &mut outcome[..len],
+                        dt,
+                    );
+                    for k in 0..len {
+                        let n = first + k;
+                        let split = &split[k];
+                        let u = split.velocity;
+                        let mass = parcel[k].density * count[n] * particle_volume(radius[n]);
+                        impulse.fluid += mass * (split.drag_velocity - vel[k] - dt * step.gravity);
+                        // Friction is the push of the boundary the bed rests on.
+                        impulse.stress += mass * (u - split.drag_velocity - split.friction);
+                        impulse.walls += mass * split.friction;
+                        if !matches!(outcome[k], MoveOutcome::Left { .. }) {
+                            impulse.walls += mass * (v[k] - u);
+                        }
+                        if react && split.contact != DVec3::ZERO {
+                            // The reaction goes one cell toward rising τ (the
+                            // dense side); past the box the boundary takes it.
+                            let home_cell = cell_index_of(grid, pos[k]);
+                            let home = grid.cell_ijk(home_cell);
+                            let grad = gathered[k].stress_gradient.to_array();
+                            for (a, (&j, &g)) in
+                                split.contact.to_array().iter().zip(&grad).enumerate()
+                            {
+                                if j == 0.0 {
                                     continue;
                                 }
+                                let target = grid.neighbour(home, Axis::ALL[a], g > 0.0);
+                                if target.is_none() {
+                                    impulse.walls[a] += mass * j;
+                                    impulse.stress[a] -= mass * j;
+                                    if !mark_boundary {
+                                        continue;
+                                    }
+                                }
+                                book.reactions.push(Reaction {
+                                    // Past the box it only marks the cell as
+                                    // pressing on the boundary.
+                                    cell: target.map_or(PAST_THE_BOX, |c| c as u32),
+                                    home: home_cell as u32,
+                                    axis: a as u8,
+                                    upper: g > 0.0,
+                                    impulse: if target.is_some() { -mass * j } else { 0.0 },
+                                    donor_mass: mass,
+                                    donor_velocity: split.drag_velocity[a],
+                                });
                             }
-                            book.reactions.push(Reaction {
-                                // Past the box it only marks the cell as
-                                // pressing on the boundary.
-                                cell: target.map_or(PAST_THE_BOX, |c| c as u32),
-                                home: home_cell as u32,
-                                axis: a as u8,
-                                upper: g > 0.0,
-                                impulse: if target.is_some() { -mass * j } else { 0.0 },
-                                donor_mass: mass,
-                                donor_velocity: split.drag_velocity[a],
-                            });
                         }
+                        pos[k] = x[k];
+                        vel[k] = v[k];
+                        out[k] = outcome[k];
                     }
-                    pos[i] = x;
-                    vel[i] = v;
-                    out[i] = outcome;
                 }
                 book.impulse = impulse;
             });

@@ -2,8 +2,9 @@
 //! walls) for 10⁶ parcels, structure of arrays against array of structures.
 //! Gathered values are synthetic: read from a small cell table indexed by a
 //! parcel's cell, standing in for the interpolation the coupling loop fuses.
-//! The drag law takes the parcels eight at a time (`DragLaw::coefficients`),
-//! as the simulation's drag pass does.
+//! The drag law and the split velocity update take the parcels eight at a
+//! time in SIMD lanes (`DragLaw::coefficients`, `update_block`), as the
+//! simulation's passes do.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use glam::DVec3;
@@ -11,10 +12,10 @@ use mppic_grid::{BoundaryLayout, Grid};
 use mppic_particles::drag::{DragInputs, DragLaw, Snider2001Law, DRAG_LANES};
 use mppic_particles::parcels::cell_index_of;
 use mppic_particles::update::{
-    update_velocity, Gathered, MeanVelocity, ParcelProperties, StepConstants, StressLimiter,
+    update_block, Gathered, MeanVelocity, ParcelProperties, StepConstants, StressLimiter,
     StressStage,
 };
-use mppic_particles::walls::{move_parcel, WallReflection};
+use mppic_particles::walls::{move_block, MoveOutcome, WallReflection};
 use mppic_particles::Parcels;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -102,8 +103,7 @@ fn setup() -> (Setup, Parcels) {
 
 /// The drag inputs of one parcel, read from its cell's synthetic gather.
 #[inline(always)]
-fn drag_inputs(s: &Setup, x: DVec3, u: DVec3, radius: f64) -> DragInputs {
-    let g = &s.table[cell_index_of(&s.grid, x)];
+fn drag_inputs(g: &Gathered, u: DVec3, radius: f64) -> DragInputs {
     DragInputs {
         particle_density: 2500.0,
         radius,
@@ -112,34 +112,46 @@ fn drag_inputs(s: &Setup, x: DVec3, u: DVec3, radius: f64) -> DragInputs {
     }
 }
 
-/// Up to `DRAG_LANES` parcels, as the simulation takes them: the drag law
-/// once for the block (a short block repeats its last parcel), then each
-/// parcel's velocity update, move and walls.
+/// Up to `DRAG_LANES` parcels, as the simulation takes them (a short block
+/// repeats its last parcel): one gather each, the drag law and the split
+/// velocity update once for the block in SIMD lanes, then each parcel's
+/// move and walls.
 #[inline(always)]
 fn block(s: &Setup, x: &mut [DVec3], u: &mut [DVec3], radius: &[f64]) {
     let last = x.len() - 1;
-    let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
-        let k = l.min(last);
-        drag_inputs(s, x[k], u[k], radius[k])
+    let lane = |l: usize| l.min(last);
+    let gathered: [Gathered; DRAG_LANES] =
+        std::array::from_fn(|l| s.table[cell_index_of(&s.grid, x[lane(l)])]);
+    let velocity: [DVec3; DRAG_LANES] = std::array::from_fn(|l| u[lane(l)]);
+    let parcels: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|l| ParcelProperties {
+        density: 2500.0,
+        radius: radius[lane(l)],
     });
+    let inputs: [DragInputs; DRAG_LANES] =
+        std::array::from_fn(|l| drag_inputs(&gathered[l], velocity[l], parcels[l].radius));
     let drag = s.law.coefficients(&inputs);
+    let split = update_block(
+        &velocity,
+        &parcels,
+        &drag,
+        &gathered,
+        &s.step,
+        Some(&s.stage),
+    );
     for k in 0..x.len() {
-        let g = &s.table[cell_index_of(&s.grid, x[k])];
-        let un = update_velocity(
-            u[k],
-            ParcelProperties {
-                density: 2500.0,
-                radius: radius[k],
-            },
-            drag[k],
-            g,
-            &s.step,
-            Some(&s.stage),
-        );
-        let (xn, vn, _) = move_parcel(&s.grid, &s.layout, &s.walls, x[k], un, s.step.dt);
-        x[k] = xn;
-        u[k] = vn;
+        u[k] = split[k].velocity;
     }
+    let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
+    let n = x.len();
+    move_block(
+        &s.grid,
+        &s.layout,
+        &s.walls,
+        x,
+        u,
+        &mut outcome[..n],
+        s.step.dt,
+    );
 }
 
 fn soa(s: &Setup, p: &mut Parcels) {
@@ -175,27 +187,40 @@ fn soa_parallel(s: &Setup, p: &mut Parcels) {
 fn aos(s: &Setup, p: &mut [ParcelAos]) {
     for q in p.chunks_mut(DRAG_LANES) {
         let last = q.len() - 1;
-        let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
-            let r = &q[l.min(last)];
-            drag_inputs(s, r.position, r.velocity, r.radius)
+        let r = |l: usize| &q[l.min(last)];
+        let gathered: [Gathered; DRAG_LANES] =
+            std::array::from_fn(|l| s.table[cell_index_of(&s.grid, r(l).position)]);
+        let velocity: [DVec3; DRAG_LANES] = std::array::from_fn(|l| r(l).velocity);
+        let parcels: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|l| ParcelProperties {
+            density: 2500.0,
+            radius: r(l).radius,
         });
+        let inputs: [DragInputs; DRAG_LANES] =
+            std::array::from_fn(|l| drag_inputs(&gathered[l], velocity[l], parcels[l].radius));
         let drag = s.law.coefficients(&inputs);
+        let split = update_block(
+            &velocity,
+            &parcels,
+            &drag,
+            &gathered,
+            &s.step,
+            Some(&s.stage),
+        );
+        let n = q.len();
+        let mut position: [DVec3; DRAG_LANES] = std::array::from_fn(|l| r(l).position);
+        let mut velocity = split.map(|p| p.velocity);
+        let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
+        move_block(
+            &s.grid,
+            &s.layout,
+            &s.walls,
+            &mut position[..n],
+            &mut velocity[..n],
+            &mut outcome[..n],
+            s.step.dt,
+        );
         for (k, r) in q.iter_mut().enumerate() {
-            let g = &s.table[cell_index_of(&s.grid, r.position)];
-            let un = update_velocity(
-                r.velocity,
-                ParcelProperties {
-                    density: 2500.0,
-                    radius: r.radius,
-                },
-                drag[k],
-                g,
-                &s.step,
-                Some(&s.stage),
-            );
-            let (xn, vn, _) = move_parcel(&s.grid, &s.layout, &s.walls, r.position, un, s.step.dt);
-            r.position = xn;
-            r.velocity = vn;
+            (r.position, r.velocity) = (position[k], velocity[k]);
         }
     }
 }
@@ -248,12 +273,8 @@ fn bench(c: &mut Criterion) {
             for first in (0..N).step_by(DRAG_LANES) {
                 let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
                     let i = (first + l).min(N - 1);
-                    drag_inputs(
-                        &s,
-                        parcels.position[i],
-                        parcels.velocity[i],
-                        parcels.radius[i],
-                    )
+                    let g = &s.table[cell_index_of(&s.grid, parcels.position[i])];
+                    drag_inputs(g, parcels.velocity[i], parcels.radius[i])
                 });
                 acc += s.law.coefficients(&inputs).iter().sum::<f64>();
             }
@@ -263,20 +284,26 @@ fn bench(c: &mut Criterion) {
     g.bench_function("velocity_update", |b| {
         b.iter(|| {
             let mut acc = DVec3::ZERO;
-            for i in 0..N {
-                let gv = &s.table[cell_index_of(&s.grid, parcels.position[i])];
-                let parcel = ParcelProperties {
-                    density: 2500.0,
-                    radius: parcels.radius[i],
-                };
-                acc += update_velocity(
-                    parcels.velocity[i],
-                    parcel,
-                    10.0,
-                    gv,
+            for first in (0..N).step_by(DRAG_LANES) {
+                let i = |l: usize| (first + l).min(N - 1);
+                let gathered: [Gathered; DRAG_LANES] = std::array::from_fn(|l| {
+                    s.table[cell_index_of(&s.grid, parcels.position[i(l)])]
+                });
+                let velocity: [DVec3; DRAG_LANES] = std::array::from_fn(|l| parcels.velocity[i(l)]);
+                let props: [ParcelProperties; DRAG_LANES] =
+                    std::array::from_fn(|l| ParcelProperties {
+                        density: 2500.0,
+                        radius: parcels.radius[i(l)],
+                    });
+                let split = update_block(
+                    &velocity,
+                    &props,
+                    &[10.0; DRAG_LANES],
+                    &gathered,
                     &s.step,
                     Some(&s.stage),
                 );
+                acc += split.iter().map(|p| p.velocity).sum::<DVec3>();
             }
             black_box(acc)
         })
@@ -284,16 +311,23 @@ fn bench(c: &mut Criterion) {
     g.bench_function("move_walls", |b| {
         b.iter(|| {
             let mut acc = DVec3::ZERO;
-            for i in 0..N {
-                let (x, _, _) = move_parcel(
+            for first in (0..N).step_by(DRAG_LANES) {
+                let i = |l: usize| (first + l).min(N - 1);
+                let mut position: [DVec3; DRAG_LANES] =
+                    std::array::from_fn(|l| parcels.position[i(l)]);
+                let mut velocity: [DVec3; DRAG_LANES] =
+                    std::array::from_fn(|l| parcels.velocity[i(l)]);
+                let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
+                move_block(
                     &s.grid,
                     &s.layout,
                     &s.walls,
-                    parcels.position[i],
-                    parcels.velocity[i],
+                    &mut position,
+                    &mut velocity,
+                    &mut outcome,
                     s.step.dt,
                 );
-                acc += x;
+                acc += position.iter().sum::<DVec3>();
             }
             black_box(acc)
         })

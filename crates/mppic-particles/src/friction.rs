@@ -51,6 +51,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{in_range, ParticleError};
+use crate::lanes::{Real, V3};
 use crate::parcels::{CellSort, Parcels, Species};
 
 /// Coulomb friction at the contacts of a packed bed resting on a boundary
@@ -118,14 +119,26 @@ pub fn friction_capacity(
     drag: f64,
     dt: f64,
 ) -> f64 {
+    friction_capacity_of(coefficient, load, density, radius, drag, dt)
+}
+
+/// [`friction_capacity`] for one parcel or a block in lanes.
+#[inline]
+pub(crate) fn friction_capacity_of<T: Real>(
+    coefficient: f64,
+    load: T,
+    density: T,
+    radius: T,
+    drag: T,
+    dt: f64,
+) -> T {
+    let (zero, dt) = (T::splat(0.0), T::splat(dt));
+    let implicit = T::splat(1.0) / (T::splat(1.0) + (drag * dt).clamp(zero, T::splat(1e300)));
+    let capacity = dt * implicit * T::splat(0.75) * T::splat(coefficient) * load
+        / (density * radius).max(T::splat(f64::MIN_POSITIVE));
     // NaN and non-positive loads hold nothing.
-    if load.is_nan() || load <= 0.0 {
-        return 0.0;
-    }
-    let implicit = 1.0 / (1.0 + (drag * dt).clamp(0.0, 1e300));
-    let capacity =
-        dt * implicit * 0.75 * coefficient * load / (density * radius).max(f64::MIN_POSITIVE);
-    capacity.min(f64::MAX)
+    let holds_nothing = load.is_nan() | load.le(zero);
+    T::select(holds_nothing, zero, capacity.min(T::splat(f64::MAX)))
 }
 
 /// ũp after friction (m/s), in the frame of the boundary the bed rests on
@@ -133,15 +146,17 @@ pub fn friction_capacity(
 /// otherwise shortened by `capacity` along itself.
 #[inline]
 pub fn apply_friction(u_tilde: DVec3, capacity: f64) -> DVec3 {
-    if capacity.is_nan() || capacity <= 0.0 {
-        return u_tilde;
-    }
+    apply_friction_of(u_tilde.into(), capacity).into()
+}
+
+/// [`apply_friction`] for one parcel or a block in lanes.
+#[inline]
+pub(crate) fn apply_friction_of<T: Real>(u_tilde: V3<T>, capacity: T) -> V3<T> {
+    let zero = T::splat(0.0);
     let speed = u_tilde.length();
-    if speed <= capacity {
-        DVec3::ZERO
-    } else {
-        u_tilde * (1.0 - capacity / speed)
-    }
+    let shortened = u_tilde.scale(T::splat(1.0) - capacity / speed);
+    let slowed = V3::select(speed.le(capacity), V3::zero(), shortened);
+    V3::select(capacity.is_nan() | capacity.le(zero), u_tilde, slowed)
 }
 
 /// The contact pressure σ per cell (Pa) that [`Friction`] reads: steps 1–3

@@ -23,6 +23,8 @@
 //! - [`relief`]: optional overpack relief, a grid-level projection that
 //!   spreads θp above a ceiling just over close pack to the neighbouring
 //!   cells and displaces the parcels with it (issue 9).
+//! - [`lanes`]: the one arithmetic the update and friction are written in,
+//!   for one parcel (`f64`) or eight in SIMD lanes (`wide::f64x8`).
 //! - [`walls`]: Eq. (27) traced through the box, reflecting off walls and
 //!   leaving through openings ([`openings`]).
 //! - [`injection`]: feeding parcels through an inlet patch.
@@ -63,6 +65,7 @@ pub mod drag;
 pub mod error;
 pub mod friction;
 pub mod injection;
+pub mod lanes;
 pub mod ledger;
 pub mod openings;
 pub mod parcels;

@@ -48,8 +48,11 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use crate::drag::DRAG_LANES;
 use crate::error::{in_range, ParticleError};
-use crate::friction::{apply_friction, friction_capacity, Friction};
+use crate::friction::{apply_friction_of, friction_capacity_of, Friction};
+use crate::lanes::{lanes, Real, V3};
+use wide::f64x8;
 
 /// The smallest θp used in Eq. (39)'s denominator, so that a stress gradient
 /// reaching a parcel in a nearly empty cell gives a large but finite δu_τ
@@ -216,9 +219,9 @@ pub struct StressStage {
 /// The implicit-drag weights (1/(1 + DΔt), DΔt/(1 + DΔt)), finite for any
 /// finite D ≥ 0 and Δt ≥ 0 (D Δt is capped at 1e300 before the division).
 #[inline]
-fn implicit_weights(drag: f64, dt: f64) -> (f64, f64) {
-    let ddt = (drag * dt).clamp(0.0, 1e300);
-    let old = 1.0 / (1.0 + ddt);
+fn implicit_weights<T: Real>(drag: T, dt: T) -> (T, T) {
+    let ddt = (drag * dt).clamp(T::splat(0.0), T::splat(1e300));
+    let old = T::splat(1.0) / (T::splat(1.0) + ddt);
     (old, ddt * old)
 }
 
@@ -237,9 +240,34 @@ pub fn drag_velocity(
     pressure_gradient: DVec3,
     step: &StepConstants,
 ) -> DVec3 {
-    let (w_old, w_fluid) = implicit_weights(drag, step.dt);
-    (velocity + step.dt * (step.gravity - pressure_gradient * (1.0 / density))) * w_old
-        + fluid_velocity * w_fluid
+    drag_velocity_of(
+        velocity.into(),
+        density,
+        drag,
+        fluid_velocity.into(),
+        pressure_gradient.into(),
+        step,
+    )
+    .into()
+}
+
+/// [`drag_velocity`] for one parcel or a block in lanes.
+#[inline]
+fn drag_velocity_of<T: Real>(
+    velocity: V3<T>,
+    density: T,
+    drag: T,
+    fluid_velocity: V3<T>,
+    pressure_gradient: V3<T>,
+    step: &StepConstants,
+) -> V3<T> {
+    let dt = T::splat(step.dt);
+    let (w_old, w_fluid) = implicit_weights(drag, dt);
+    let inverse_density = T::splat(1.0) / density;
+    let pushed = velocity.zip3(pressure_gradient, V3::splat(step.gravity), |u, p, g| {
+        u + dt * (g - p * inverse_density)
+    });
+    pushed.zip(fluid_velocity, |u, f| u * w_old + f * w_fluid)
 }
 
 /// δup_τ, Eq. (39) (m/s): −Δt ∇τ / (ρp θp (1 + Δt D)), with θp floored at
@@ -252,9 +280,24 @@ pub fn stress_velocity_estimate(
     drag: f64,
     dt: f64,
 ) -> DVec3 {
+    stress_velocity_estimate_of(stress_gradient.into(), density, volume_fraction, drag, dt).into()
+}
+
+/// [`stress_velocity_estimate`] for one parcel or a block in lanes.
+#[inline]
+fn stress_velocity_estimate_of<T: Real>(
+    stress_gradient: V3<T>,
+    density: T,
+    volume_fraction: T,
+    drag: T,
+    dt: f64,
+) -> V3<T> {
+    let dt = T::splat(dt);
     let (w_old, _) = implicit_weights(drag, dt);
-    let scale = dt * w_old / (density * volume_fraction.max(MIN_VOLUME_FRACTION));
-    (-stress_gradient * scale).clamp(DVec3::splat(-f64::MAX), DVec3::splat(f64::MAX))
+    let scale = dt * w_old / (density * volume_fraction.max(T::splat(MIN_VOLUME_FRACTION)));
+    (-stress_gradient)
+        .scale(scale)
+        .map(|v| v.max(T::splat(-f64::MAX)).min(T::splat(f64::MAX)))
 }
 
 /// The Ūp that Eqs. (40)–(41) use (m/s), from the gathered local mean
@@ -267,29 +310,42 @@ pub fn reference_velocity(
     stress_gradient: DVec3,
     gravity: DVec3,
 ) -> DVec3 {
+    reference_velocity_of(
+        mode,
+        local_mean.into(),
+        drag_velocity.into(),
+        stress_gradient.into(),
+        gravity,
+    )
+    .into()
+}
+
+/// [`reference_velocity`] for one parcel or a block in lanes.
+#[inline]
+fn reference_velocity_of<T: Real>(
+    mode: MeanVelocity,
+    local_mean: V3<T>,
+    drag_velocity: V3<T>,
+    stress_gradient: V3<T>,
+    gravity: DVec3,
+) -> V3<T> {
     match mode {
-        MeanVelocity::Zero => DVec3::ZERO,
+        MeanVelocity::Zero => V3::zero(),
         MeanVelocity::LocalMean => local_mean,
         MeanVelocity::GravityAware => {
             let g2 = gravity.length_squared();
-            if g2 > 0.0 && drag_velocity.dot(gravity) > 0.0 && stress_gradient.dot(gravity) > 0.0 {
-                // −∇τ·g < 0: the stress pushes against gravity. Drop Ū's
-                // gravity-aligned component (wall frame along g).
-                local_mean - gravity * (local_mean.dot(gravity) / g2)
-            } else {
-                local_mean
+            let has_gravity = g2 > 0.0;
+            if !has_gravity {
+                return local_mean;
             }
+            let g = V3::splat(gravity);
+            let zero = T::splat(0.0);
+            // −∇τ·g < 0: the stress pushes against gravity. Drop Ū's
+            // gravity-aligned component (wall frame along g).
+            let settling = drag_velocity.dot(g).gt(zero) & stress_gradient.dot(g).gt(zero);
+            let along = local_mean.dot(g) / T::splat(g2);
+            V3::select(settling, local_mean - g.scale(along), local_mean)
         }
-    }
-}
-
-/// One axis of the limiter, Eqs. (40)–(41).
-#[inline]
-fn limit_component(estimate: f64, gap: f64, gradient: f64) -> f64 {
-    if gradient <= 0.0 {
-        estimate.min(gap).max(0.0)
-    } else {
-        estimate.max(gap).min(0.0)
     }
 }
 
@@ -303,19 +359,47 @@ pub fn limit_stress_velocity(
     reference: DVec3,
     restitution: f64,
 ) -> DVec3 {
-    let gap = (1.0 + restitution) * (reference - drag_velocity);
-    DVec3::new(
-        limit_component(estimate.x, gap.x, stress_gradient.x),
-        limit_component(estimate.y, gap.y, stress_gradient.y),
-        limit_component(estimate.z, gap.z, stress_gradient.z),
+    limit_stress_velocity_of(
+        estimate.into(),
+        drag_velocity.into(),
+        stress_gradient.into(),
+        reference.into(),
+        restitution,
     )
+    .into()
+}
+
+/// [`limit_stress_velocity`] for one parcel or a block in lanes.
+#[inline]
+fn limit_stress_velocity_of<T: Real>(
+    estimate: V3<T>,
+    drag_velocity: V3<T>,
+    stress_gradient: V3<T>,
+    reference: V3<T>,
+    restitution: f64,
+) -> V3<T> {
+    let gap = (reference - drag_velocity).scale(T::splat(1.0 + restitution));
+    let zero = T::splat(0.0);
+    estimate.zip3(gap, stress_gradient, |estimate, gap, gradient| {
+        T::select(
+            gradient.le(zero),
+            estimate.min(gap).max(zero),
+            estimate.max(gap).min(zero),
+        )
+    })
 }
 
 /// The collision mean free path ℓ = f r̄p / θp (m), Eqs. (42)–(43), with
 /// θp floored at [`MIN_VOLUME_FRACTION`].
 #[inline]
 pub fn mean_free_path(factor: f64, radius: f64, volume_fraction: f64) -> f64 {
-    factor * radius / volume_fraction.max(MIN_VOLUME_FRACTION)
+    mean_free_path_of(factor, radius, volume_fraction)
+}
+
+/// [`mean_free_path`] for one parcel or a block in lanes.
+#[inline]
+fn mean_free_path_of<T: Real>(factor: f64, radius: T, volume_fraction: T) -> T {
+    T::splat(factor) * radius / volume_fraction.max(T::splat(MIN_VOLUME_FRACTION))
 }
 
 /// The collision mean-free-path cap, Eqs. (42)–(43) (m/s).
@@ -338,25 +422,44 @@ pub fn cap_mean_free_path(
     path: f64,
     dt: f64,
 ) -> DVec3 {
-    let packed = volume_fraction >= close_pack && dt > 0.0;
-    if !packed {
+    cap_mean_free_path_of(
+        velocity.into(),
+        reference.into(),
+        stress_gradient.into(),
+        volume_fraction,
+        close_pack,
+        path,
+        dt,
+    )
+    .into()
+}
+
+/// [`cap_mean_free_path`] for one parcel or a block in lanes.
+#[inline]
+fn cap_mean_free_path_of<T: Real>(
+    velocity: V3<T>,
+    reference: V3<T>,
+    stress_gradient: V3<T>,
+    volume_fraction: T,
+    close_pack: f64,
+    path: T,
+    dt: f64,
+) -> V3<T> {
+    let moves = dt > 0.0;
+    if !moves {
         return velocity;
     }
-    let max_speed = path / dt;
-    let cap = |u: f64, ub: f64, grad: f64| {
-        if grad < 0.0 {
-            u.min(ub + max_speed)
-        } else if grad > 0.0 {
-            u.max(ub - max_speed)
-        } else {
-            u
-        }
-    };
-    DVec3::new(
-        cap(velocity.x, reference.x, stress_gradient.x),
-        cap(velocity.y, reference.y, stress_gradient.y),
-        cap(velocity.z, reference.z, stress_gradient.z),
-    )
+    let packed = volume_fraction.ge(T::splat(close_pack));
+    let max_speed = path / T::splat(dt);
+    let zero = T::splat(0.0);
+    let capped = velocity.zip3(reference, stress_gradient, |u, base, gradient| {
+        T::select(
+            gradient.lt(zero),
+            u.min(base + max_speed),
+            T::select(gradient.gt(zero), u.max(base - max_speed), u),
+        )
+    });
+    V3::select(packed, capped, velocity)
 }
 
 /// The parcel properties the update reads.
@@ -446,17 +549,165 @@ pub fn split_from_drag_velocity(
             friction: DVec3::ZERO,
         };
     };
+    let inputs = StressInputs {
+        stress_gradient: gathered.stress_gradient.into(),
+        volume_fraction: gathered.volume_fraction,
+        mean_velocity: gathered.mean_velocity.into(),
+        contact_load: gathered.contact_load,
+    };
+    let s = split_of(
+        u_tilde.into(),
+        parcel.density,
+        parcel.radius,
+        drag,
+        &inputs,
+        step,
+        stage,
+    );
+    SplitVelocity {
+        drag_velocity: s.drag_velocity.into(),
+        velocity: s.velocity.into(),
+        contact: s.contact.into(),
+        friction: s.friction.into(),
+    }
+}
+
+/// [`update_velocity_split`] for [`DRAG_LANES`] parcels at once, in SIMD
+/// lanes: each parcel's result is the same bits as its own
+/// [`update_velocity_split`] call, whatever the other lanes hold (a
+/// caller with fewer parcels repeats one).
+#[inline]
+pub fn update_block(
+    velocity: &[DVec3; DRAG_LANES],
+    parcels: &[ParcelProperties; DRAG_LANES],
+    drag: &[f64; DRAG_LANES],
+    gathered: &[Gathered; DRAG_LANES],
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> [SplitVelocity; DRAG_LANES] {
+    let u_tilde = drag_velocity_of(
+        V3::from_lanes(velocity),
+        lanes(parcels.map(|p| p.density)),
+        lanes(*drag),
+        V3::from_lanes(&gathered.map(|g| g.fluid_velocity)),
+        V3::from_lanes(&gathered.map(|g| g.pressure_gradient)),
+        step,
+    );
+    split_lanes(u_tilde, parcels, drag, gathered, step, stress)
+}
+
+/// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in SIMD
+/// lanes, each the same bits as its own call.
+#[inline]
+pub fn split_block(
+    u_tilde: &[DVec3; DRAG_LANES],
+    parcels: &[ParcelProperties; DRAG_LANES],
+    drag: &[f64; DRAG_LANES],
+    gathered: &[Gathered; DRAG_LANES],
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> [SplitVelocity; DRAG_LANES] {
+    split_lanes(
+        V3::from_lanes(u_tilde),
+        parcels,
+        drag,
+        gathered,
+        step,
+        stress,
+    )
+}
+
+#[inline]
+fn split_lanes(
+    u_tilde: V3<f64x8>,
+    parcels: &[ParcelProperties; DRAG_LANES],
+    drag: &[f64; DRAG_LANES],
+    gathered: &[Gathered; DRAG_LANES],
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> [SplitVelocity; DRAG_LANES] {
+    let Some(stage) = stress else {
+        let u = u_tilde.to_lanes();
+        return std::array::from_fn(|l| SplitVelocity {
+            drag_velocity: u[l],
+            velocity: u[l],
+            contact: DVec3::ZERO,
+            friction: DVec3::ZERO,
+        });
+    };
+    // Only what the stage reads is moved into lanes.
+    let mean_velocity = match stage.limiter.mean_velocity {
+        MeanVelocity::Zero => V3::zero(),
+        _ => V3::from_lanes(&gathered.map(|g| g.mean_velocity)),
+    };
+    let contact_load = match stage.friction {
+        Some(_) => lanes(gathered.map(|g| g.contact_load)),
+        None => f64x8::ZERO,
+    };
+    let inputs = StressInputs {
+        stress_gradient: V3::from_lanes(&gathered.map(|g| g.stress_gradient)),
+        volume_fraction: lanes(gathered.map(|g| g.volume_fraction)),
+        mean_velocity,
+        contact_load,
+    };
+    let s = split_of(
+        u_tilde,
+        lanes(parcels.map(|p| p.density)),
+        lanes(parcels.map(|p| p.radius)),
+        lanes(*drag),
+        &inputs,
+        step,
+        stage,
+    );
+    let (drag_velocity, velocity) = (s.drag_velocity.to_lanes(), s.velocity.to_lanes());
+    let (contact, friction) = (s.contact.to_lanes(), s.friction.to_lanes());
+    std::array::from_fn(|l| SplitVelocity {
+        drag_velocity: drag_velocity[l],
+        velocity: velocity[l],
+        contact: contact[l],
+        friction: friction[l],
+    })
+}
+
+/// What the stress split reads of [`Gathered`], for one parcel or a block.
+struct StressInputs<T> {
+    stress_gradient: V3<T>,
+    volume_fraction: T,
+    mean_velocity: V3<T>,
+    contact_load: T,
+}
+
+/// [`SplitVelocity`] for one parcel or a block.
+struct SplitOf<T> {
+    drag_velocity: V3<T>,
+    velocity: V3<T>,
+    contact: V3<T>,
+    friction: V3<T>,
+}
+
+/// Eqs. (39)–(43) on ũp: the one implementation behind
+/// [`split_from_drag_velocity`] and [`split_block`].
+#[inline]
+fn split_of<T: Real>(
+    u_tilde: V3<T>,
+    density: T,
+    radius: T,
+    drag: T,
+    gathered: &StressInputs<T>,
+    step: &StepConstants,
+    stage: &StressStage,
+) -> SplitOf<T> {
     // Friction first, so that the limiter still stops what runs into a
     // denser region.
     let drag_only = u_tilde;
     let u_tilde = match stage.friction {
-        Some(f) => apply_friction(
+        Some(f) => apply_friction_of(
             u_tilde,
-            friction_capacity(
+            friction_capacity_of(
                 f.coefficient,
                 gathered.contact_load,
-                parcel.density,
-                parcel.radius,
+                density,
+                radius,
                 drag,
                 step.dt,
             ),
@@ -464,21 +715,16 @@ pub fn split_from_drag_velocity(
         None => u_tilde,
     };
     let grad = gathered.stress_gradient;
-    let estimate = stress_velocity_estimate(
-        grad,
-        parcel.density,
-        gathered.volume_fraction,
-        drag,
-        step.dt,
-    );
-    let reference = reference_velocity(
+    let estimate =
+        stress_velocity_estimate_of(grad, density, gathered.volume_fraction, drag, step.dt);
+    let reference = reference_velocity_of(
         stage.limiter.mean_velocity,
         gathered.mean_velocity,
         u_tilde,
         grad,
         step.gravity,
     );
-    let stress_part = limit_stress_velocity(
+    let stress_part = limit_stress_velocity_of(
         estimate,
         u_tilde,
         grad,
@@ -487,29 +733,25 @@ pub fn split_from_drag_velocity(
     );
     let u = u_tilde + stress_part;
     let velocity = match stage.limiter.mean_free_path {
-        Some(mfp) => cap_mean_free_path(
+        Some(mfp) => cap_mean_free_path_of(
             u,
             reference,
             grad,
             gathered.volume_fraction,
             stage.close_pack,
-            mean_free_path(mfp.factor, parcel.radius, gathered.volume_fraction),
+            mean_free_path_of(mfp.factor, radius, gathered.volume_fraction),
             step.dt,
         ),
         None => u,
     };
     // Limited where u_τ is not δu_τ; the cap's change (exactly zero where it
     // did nothing) is contact too.
-    let limited = |t: f64, e: f64| if t != e { t } else { 0.0 };
-    let contact = DVec3::new(
-        limited(stress_part.x, estimate.x),
-        limited(stress_part.y, estimate.y),
-        limited(stress_part.z, estimate.z),
-    ) + (velocity - u);
-    SplitVelocity {
+    let zero = T::splat(0.0);
+    let limited = stress_part.zip(estimate, |t, e| T::select(t.ne(e), t, zero));
+    SplitOf {
         drag_velocity: drag_only,
         velocity,
-        contact,
+        contact: limited + (velocity - u),
         friction: u_tilde - drag_only,
     }
 }

@@ -17,8 +17,11 @@
 use glam::DVec3;
 use mppic_grid::{BoundaryLayout, Grid, PatchId, Side};
 use serde::{Deserialize, Serialize};
+use wide::f64x8;
 
+use crate::drag::DRAG_LANES;
 use crate::error::{in_range, ParticleError};
+use crate::lanes::{Real, V3};
 use crate::ledger::MassLedger;
 use crate::openings::exit_patch;
 use crate::parcels::{Parcels, Species};
@@ -114,6 +117,7 @@ fn fold(s: f64, lo: f64, hi: f64) -> (f64, bool) {
 /// position, the new velocity and whether it left. Finite inputs give a
 /// finite position in the closed box (unless it left, when the position is
 /// the crossing point).
+#[inline]
 pub fn move_parcel(
     grid: &Grid,
     layout: &BoundaryLayout,
@@ -124,19 +128,140 @@ pub fn move_parcel(
 ) -> (DVec3, DVec3, MoveOutcome) {
     let lo = DVec3::from_array(grid.origin());
     let hi = DVec3::from_array(grid.upper());
+    let start = start_move(position.into(), velocity.into(), lo, hi, dt);
+    // Most parcels end the step strictly inside the box: no crossing to
+    // look for (the loop below would return this same `x + rem`).
+    if start.inside {
+        return (start.end.into(), velocity, MoveOutcome::Inside);
+    }
+    cross_boundaries(
+        grid,
+        layout,
+        reflection,
+        start.position.into(),
+        velocity,
+        start.displacement.into(),
+    )
+}
+
+/// [`move_parcel`] for up to [`DRAG_LANES`] parcels, in place: `position`
+/// moves by Δt·`velocity`, `velocity` becomes the velocity after the walls
+/// and `outcome` says where each parcel ended. The parcels that end the
+/// step strictly inside the box move in SIMD lanes, the others through
+/// [`move_parcel`]; each parcel's result is the same bits as its own
+/// [`move_parcel`] call. The three slices have one length, 1 to
+/// [`DRAG_LANES`].
+#[inline]
+pub fn move_block(
+    grid: &Grid,
+    layout: &BoundaryLayout,
+    reflection: &WallReflection,
+    position: &mut [DVec3],
+    velocity: &mut [DVec3],
+    outcome: &mut [MoveOutcome],
+    dt: f64,
+) {
+    let n = position.len();
+    assert!(
+        (1..=DRAG_LANES).contains(&n) && velocity.len() == n && outcome.len() == n,
+        "move_block takes 1 to {DRAG_LANES} parcels, one velocity and outcome each"
+    );
+    let lo = DVec3::from_array(grid.origin());
+    let hi = DVec3::from_array(grid.upper());
+    // A short block repeats its last parcel in the spare lanes.
+    let lane =
+        |values: &[DVec3]| -> [DVec3; DRAG_LANES] { std::array::from_fn(|l| values[l.min(n - 1)]) };
+    let start = start_move(
+        V3::<f64x8>::from_lanes(&lane(position)),
+        V3::from_lanes(&lane(velocity)),
+        lo,
+        hi,
+        dt,
+    );
+    let inside = start.inside.to_bitmask();
+    let end = start.end.to_lanes();
+    for k in 0..n {
+        if inside & (1 << k) != 0 {
+            position[k] = end[k];
+            outcome[k] = MoveOutcome::Inside;
+        } else {
+            (position[k], velocity[k], outcome[k]) =
+                cross_from(grid, layout, reflection, position[k], velocity[k], dt);
+        }
+    }
+}
+
+/// [`move_parcel`] out of line, for the parcels of a block that reach a
+/// boundary.
+#[inline(never)]
+fn cross_from(
+    grid: &Grid,
+    layout: &BoundaryLayout,
+    reflection: &WallReflection,
+    position: DVec3,
+    velocity: DVec3,
+    dt: f64,
+) -> (DVec3, DVec3, MoveOutcome) {
+    move_parcel(grid, layout, reflection, position, velocity, dt)
+}
+
+/// The start of a move, for one parcel or a block in lanes.
+struct MoveStart<T: Real> {
+    /// The position clamped into the closed box (m).
+    position: V3<T>,
+    /// Δt·u clamped to finite values (m).
+    displacement: V3<T>,
+    /// position + displacement (m).
+    end: V3<T>,
+    /// Where `end` is strictly inside the box.
+    inside: T::Mask,
+}
+
+#[inline]
+fn start_move<T: Real>(
+    position: V3<T>,
+    velocity: V3<T>,
+    lo: DVec3,
+    hi: DVec3,
+    dt: f64,
+) -> MoveStart<T> {
+    let (lo, hi) = (V3::splat(lo), V3::splat(hi));
+    let position = position.zip3(lo, hi, |x, lo, hi| x.max(lo).min(hi));
+    let (low, high) = (T::splat(-f64::MAX), T::splat(f64::MAX));
+    let displacement = velocity.scale(T::splat(dt)).map(|r| r.max(low).min(high));
+    let end = position + displacement;
+    let inside = end.x.gt(lo.x)
+        & end.y.gt(lo.y)
+        & end.z.gt(lo.z)
+        & end.x.lt(hi.x)
+        & end.y.lt(hi.y)
+        & end.z.lt(hi.z);
+    MoveStart {
+        position,
+        displacement,
+        end,
+        inside,
+    }
+}
+
+/// The rest of [`move_parcel`] for a step that ends on or past a boundary:
+/// the crossings, reflections and exits from `x` (in the box) along `rem`.
+#[inline(never)]
+fn cross_boundaries(
+    grid: &Grid,
+    layout: &BoundaryLayout,
+    reflection: &WallReflection,
+    x: DVec3,
+    velocity: DVec3,
+    rem: DVec3,
+) -> (DVec3, DVec3, MoveOutcome) {
+    let lo = DVec3::from_array(grid.origin());
+    let hi = DVec3::from_array(grid.upper());
     let (e, keep) = (
         reflection.normal_restitution,
         reflection.tangential_retention,
     );
-    let mut x = position.clamp(lo, hi);
-    let mut v = velocity;
-    let mut rem = (velocity * dt).clamp(DVec3::splat(-f64::MAX), DVec3::splat(f64::MAX));
-    // Most parcels end the step strictly inside the box: no crossing to
-    // look for (the loop below would return this same `x + rem`).
-    let end = x + rem;
-    if end.cmpgt(lo).all() && end.cmplt(hi).all() {
-        return (end, v, MoveOutcome::Inside);
-    }
+    let (mut x, mut v, mut rem) = (x, velocity, rem);
     let (lo_a, hi_a) = (lo.to_array(), hi.to_array());
     for _ in 0..MAX_CROSSINGS {
         let end = (x + rem).to_array();

@@ -1,0 +1,362 @@
+//! One arithmetic for one parcel and for a block of parcels in SIMD lanes.
+//!
+//! The split velocity update ([`crate::update`]) and friction
+//! ([`crate::friction`]) are written once, generic over [`Real`]: `f64` for
+//! one parcel, `wide::f64x8` for [`DRAG_LANES`](crate::drag::DRAG_LANES)
+//! parcels at once (SSE2 on plain x86_64). Every operation of the trait is
+//! one IEEE operation per lane, with the same semantics in both types —
+//! [`Real::min`] and [`Real::max`] are x86's `minpd`/`maxpd` (`a < b ? a :
+//! b`, so a NaN in either gives the second operand) — so a lane of a block
+//! is the same bits as the same parcel alone, whatever its neighbours.
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
+
+use glam::DVec3;
+use wide::f64x8;
+
+/// A real number (`f64`) or a block of them in SIMD lanes (`f64x8`), with
+/// lane-wise comparisons giving a [`Real::Mask`].
+pub trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// The result of a comparison, lane by lane (`bool` for `f64`).
+    type Mask: Copy + BitAnd<Output = Self::Mask> + BitOr<Output = Self::Mask>;
+    /// `value` in every lane.
+    fn splat(value: f64) -> Self;
+    /// `self < other`.
+    fn lt(self, other: Self) -> Self::Mask;
+    /// `self <= other`.
+    fn le(self, other: Self) -> Self::Mask;
+    /// `self > other`.
+    fn gt(self, other: Self) -> Self::Mask;
+    /// `self >= other`.
+    fn ge(self, other: Self) -> Self::Mask;
+    /// `self != other` (true where either is NaN).
+    fn ne(self, other: Self) -> Self::Mask;
+    /// Where `self` is NaN.
+    fn is_nan(self) -> Self::Mask;
+    /// `if_true` where `mask` holds, `if_false` elsewhere.
+    fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
+    /// Whether `mask` holds in any lane.
+    fn any(mask: Self::Mask) -> bool;
+    /// The square root.
+    fn sqrt(self) -> Self;
+    /// `self < other ? self : other` (`minpd`).
+    fn min(self, other: Self) -> Self;
+    /// `self > other ? self : other` (`maxpd`).
+    fn max(self, other: Self) -> Self;
+    /// `f64::clamp`'s semantics: `low` below it, `high` above it, a NaN
+    /// kept.
+    #[inline]
+    fn clamp(self, low: Self, high: Self) -> Self {
+        Self::select(self.lt(low), low, Self::select(self.gt(high), high, self))
+    }
+}
+
+impl Real for f64 {
+    type Mask = bool;
+    #[inline]
+    fn splat(value: f64) -> Self {
+        value
+    }
+    #[inline]
+    fn lt(self, other: Self) -> bool {
+        self < other
+    }
+    #[inline]
+    fn le(self, other: Self) -> bool {
+        self <= other
+    }
+    #[inline]
+    fn gt(self, other: Self) -> bool {
+        self > other
+    }
+    #[inline]
+    fn ge(self, other: Self) -> bool {
+        self >= other
+    }
+    #[inline]
+    fn ne(self, other: Self) -> bool {
+        self != other
+    }
+    #[inline]
+    fn is_nan(self) -> bool {
+        f64::is_nan(self)
+    }
+    #[inline]
+    fn select(mask: bool, if_true: Self, if_false: Self) -> Self {
+        if mask {
+            if_true
+        } else {
+            if_false
+        }
+    }
+    #[inline]
+    fn any(mask: bool) -> bool {
+        mask
+    }
+    #[inline]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline]
+    fn min(self, other: Self) -> Self {
+        if self < other {
+            self
+        } else {
+            other
+        }
+    }
+    #[inline]
+    fn max(self, other: Self) -> Self {
+        if self > other {
+            self
+        } else {
+            other
+        }
+    }
+}
+
+impl Real for f64x8 {
+    type Mask = f64x8;
+    #[inline]
+    fn splat(value: f64) -> Self {
+        f64x8::splat(value)
+    }
+    #[inline]
+    fn lt(self, other: Self) -> Self {
+        self.simd_lt(other)
+    }
+    #[inline]
+    fn le(self, other: Self) -> Self {
+        self.simd_le(other)
+    }
+    #[inline]
+    fn gt(self, other: Self) -> Self {
+        self.simd_gt(other)
+    }
+    #[inline]
+    fn ge(self, other: Self) -> Self {
+        self.simd_ge(other)
+    }
+    #[inline]
+    fn ne(self, other: Self) -> Self {
+        self.simd_ne(other)
+    }
+    #[inline]
+    fn is_nan(self) -> Self {
+        f64x8::is_nan(self)
+    }
+    #[inline]
+    fn select(mask: Self, if_true: Self, if_false: Self) -> Self {
+        mask.select(if_true, if_false)
+    }
+    #[inline]
+    fn any(mask: Self) -> bool {
+        mask.any()
+    }
+    #[inline]
+    fn sqrt(self) -> Self {
+        f64x8::sqrt(self)
+    }
+    #[inline]
+    fn min(self, other: Self) -> Self {
+        self.fast_min(other)
+    }
+    #[inline]
+    fn max(self, other: Self) -> Self {
+        self.fast_max(other)
+    }
+}
+
+/// A 3-vector of [`Real`]s: one parcel's (`V3<f64>`, the same bits as
+/// `DVec3`) or a block's, component by component.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct V3<T> {
+    /// x component.
+    pub x: T,
+    /// y component.
+    pub y: T,
+    /// z component.
+    pub z: T,
+}
+
+impl<T: Real> V3<T> {
+    /// (x, y, z).
+    #[inline]
+    pub fn new(x: T, y: T, z: T) -> Self {
+        Self { x, y, z }
+    }
+    /// `value` in every component and lane.
+    #[inline]
+    pub fn splat(value: DVec3) -> Self {
+        Self::new(T::splat(value.x), T::splat(value.y), T::splat(value.z))
+    }
+    /// The zero vector.
+    #[inline]
+    pub fn zero() -> Self {
+        Self::splat(DVec3::ZERO)
+    }
+    /// Each component times `s`.
+    #[inline]
+    pub fn scale(self, s: T) -> Self {
+        Self::new(self.x * s, self.y * s, self.z * s)
+    }
+    /// x·x' + y·y' + z·z', added left to right (as `DVec3::dot`).
+    #[inline]
+    pub fn dot(self, other: Self) -> T {
+        self.x * other.x + self.y * other.y + self.z * other.z
+    }
+    /// The length √(v·v) (as `DVec3::length`).
+    #[inline]
+    pub fn length(self) -> T {
+        self.dot(self).sqrt()
+    }
+    /// `f` applied to each component.
+    #[inline]
+    pub fn map(self, f: impl Fn(T) -> T) -> Self {
+        Self::new(f(self.x), f(self.y), f(self.z))
+    }
+    /// `f` applied to each component pair.
+    #[inline]
+    pub fn zip(self, other: Self, f: impl Fn(T, T) -> T) -> Self {
+        Self::new(f(self.x, other.x), f(self.y, other.y), f(self.z, other.z))
+    }
+    /// `f` applied to each component triple.
+    #[inline]
+    pub fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self {
+        Self::new(
+            f(self.x, b.x, c.x),
+            f(self.y, b.y, c.y),
+            f(self.z, b.z, c.z),
+        )
+    }
+    /// `if_true` where `mask` holds, `if_false` elsewhere (every component).
+    #[inline]
+    pub fn select(mask: T::Mask, if_true: Self, if_false: Self) -> Self {
+        if_true.zip(if_false, |t, f| T::select(mask, t, f))
+    }
+}
+
+impl<T: Real> Add for V3<T> {
+    type Output = Self;
+    #[inline]
+    fn add(self, o: Self) -> Self {
+        self.zip(o, |a, b| a + b)
+    }
+}
+
+impl<T: Real> Sub for V3<T> {
+    type Output = Self;
+    #[inline]
+    fn sub(self, o: Self) -> Self {
+        self.zip(o, |a, b| a - b)
+    }
+}
+
+impl<T: Real> Neg for V3<T> {
+    type Output = Self;
+    #[inline]
+    fn neg(self) -> Self {
+        self.map(|a| -a)
+    }
+}
+
+impl From<DVec3> for V3<f64> {
+    #[inline]
+    fn from(v: DVec3) -> Self {
+        Self::new(v.x, v.y, v.z)
+    }
+}
+
+impl From<V3<f64>> for DVec3 {
+    #[inline]
+    fn from(v: V3<f64>) -> Self {
+        DVec3::new(v.x, v.y, v.z)
+    }
+}
+
+/// Eight values, one per lane.
+#[inline]
+pub fn lanes(values: [f64; 8]) -> f64x8 {
+    f64x8::from(values)
+}
+
+impl V3<f64x8> {
+    /// Eight vectors, one per lane.
+    #[inline]
+    pub fn from_lanes(v: &[DVec3; 8]) -> Self {
+        Self::new(
+            lanes(v.map(|v| v.x)),
+            lanes(v.map(|v| v.y)),
+            lanes(v.map(|v| v.z)),
+        )
+    }
+    /// The vector of each lane.
+    #[inline]
+    pub fn to_lanes(self) -> [DVec3; 8] {
+        let (x, y, z) = (self.x.to_array(), self.y.to_array(), self.z.to_array());
+        std::array::from_fn(|l| DVec3::new(x[l], y[l], z[l]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The scalar and lane min/max agree on every special value, signed
+    /// zeros and NaN included (bit for bit), and clamp keeps a NaN.
+    #[test]
+    fn scalar_and_lanes_agree_on_special_values() {
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::MIN_POSITIVE,
+        ];
+        for &a in &special {
+            let va = f64x8::splat(a);
+            for &b in &special {
+                let vb = f64x8::splat(b);
+                let pairs = [
+                    (Real::min(a, b), Real::min(va, vb)),
+                    (Real::max(a, b), Real::max(va, vb)),
+                    (
+                        Real::clamp(a, b, 2.0),
+                        Real::clamp(va, vb, f64x8::splat(2.0)),
+                    ),
+                ];
+                for (s, v) in pairs {
+                    for lane in v.to_array() {
+                        assert_eq!(s.to_bits(), lane.to_bits(), "{a} {b}");
+                    }
+                }
+            }
+        }
+        assert!(Real::clamp(f64::NAN, 0.0, 1.0).is_nan());
+        assert_eq!(Real::min(f64::NAN, 1.0), 1.0);
+        assert!(Real::min(1.0, f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn vector_ops_are_dvec3_bits() {
+        let a = DVec3::new(0.1, -2.3, 4.7e-3);
+        let b = DVec3::new(-1.9, 0.37, 8.1);
+        let (va, vb) = (V3::from(a), V3::from(b));
+        assert_eq!(va.dot(vb).to_bits(), a.dot(b).to_bits());
+        assert_eq!(va.length().to_bits(), a.length().to_bits());
+        assert_eq!(DVec3::from(va + vb), a + b);
+        assert_eq!(DVec3::from(va - vb), a - b);
+        assert_eq!(DVec3::from(va.scale(0.3)), a * 0.3);
+        let block = [a, b, a, b, b, a, a, b];
+        assert_eq!(V3::from_lanes(&block).to_lanes(), block);
+    }
+}

@@ -119,16 +119,21 @@ fn drag_inputs(g: &Gathered, u: DVec3, radius: f64) -> DragInputs {
 #[inline(always)]
 fn block(s: &Setup, x: &mut [DVec3], u: &mut [DVec3], radius: &[f64]) {
     let last = x.len() - 1;
-    let lane = |l: usize| l.min(last);
-    let gathered: [Gathered; DRAG_LANES] =
-        std::array::from_fn(|l| s.table[cell_index_of(&s.grid, x[lane(l)])]);
-    let velocity: [DVec3; DRAG_LANES] = std::array::from_fn(|l| u[lane(l)]);
-    let parcels: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|l| ParcelProperties {
+    // Filled in place (arrays built by `from_fn` are moved by `memcpy`).
+    let mut gathered = [Gathered::default(); DRAG_LANES];
+    let mut velocity = [DVec3::ZERO; DRAG_LANES];
+    let mut parcels = [ParcelProperties {
         density: 2500.0,
-        radius: radius[lane(l)],
-    });
-    let inputs: [DragInputs; DRAG_LANES] =
-        std::array::from_fn(|l| drag_inputs(&gathered[l], velocity[l], parcels[l].radius));
+        radius: 0.0,
+    }; DRAG_LANES];
+    let mut inputs = [DragInputs::default(); DRAG_LANES];
+    for l in 0..DRAG_LANES {
+        let k = l.min(last);
+        gathered[l] = s.table[cell_index_of(&s.grid, x[k])];
+        velocity[l] = u[k];
+        parcels[l].radius = radius[k];
+        inputs[l] = drag_inputs(&gathered[l], velocity[l], radius[k]);
+    }
     let drag = s.law.coefficients(&inputs);
     let split = update_block(
         &velocity,

@@ -70,7 +70,7 @@ pub fn drag_coefficient(reynolds: f64, fluid_fraction: f64) -> f64 {
 }
 
 /// The per-parcel values a drag law reads.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DragInputs {
     /// Particle material density ρp (kg/m³).
     pub particle_density: f64,

@@ -751,18 +751,21 @@ impl Simulation {
                 // parcel, so every parcel goes through the same code.
                 for (b, block) in out.chunks_mut(DRAG_LANES).enumerate() {
                     let first = c * CHUNK + b * DRAG_LANES;
-                    let inputs: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| {
+                    // Filled in place: an array built by `from_fn` is moved
+                    // with a `memcpy`.
+                    let mut inputs = [DragInputs::default(); DRAG_LANES];
+                    for (l, input) in inputs.iter_mut().enumerate() {
                         let n = first + l.min(block.len() - 1);
                         let st = interp.stencil(parcels.position[n]);
                         let uf = gather_faces(interp, &st, velocity);
                         let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
-                        DragInputs {
+                        *input = DragInputs {
                             particle_density: species[parcels.species[n] as usize].density,
                             radius: parcels.radius[n],
                             fluid_fraction: (1.0 - theta_p).max(MIN_FLUID_FRACTION),
                             slip_speed: (uf - parcels.velocity[n]).length(),
-                        }
-                    });
+                        };
+                    }
                     let d = law.coefficients(&inputs);
                     block.copy_from_slice(&d[..block.len()]);
                 }
@@ -1062,10 +1065,21 @@ impl Simulation {
                     let first = c * CHUNK + b * DRAG_LANES;
                     let len = pos.len();
                     let lane = |l: usize| l.min(len - 1);
+                    // Filled in place (see `drag_pass`).
                     let mut gathered = [Gathered::default(); DRAG_LANES];
                     let mut start = [DVec3::ZERO; DRAG_LANES];
+                    let mut parcel = [ParcelProperties {
+                        density: 0.0,
+                        radius: 0.0,
+                    }; DRAG_LANES];
+                    let mut d = [0.0; DRAG_LANES];
                     for (l, g) in gathered.iter_mut().enumerate() {
                         let (i, n) = (lane(l), first + lane(l));
+                        parcel[l] = ParcelProperties {
+                            density: species[kind[n] as usize].density,
+                            radius: radius[n],
+                        };
+                        d[l] = drag[n];
                         let st = interp.stencil(pos[i]);
                         match predicted {
                             Some(tilde) => start[l] = tilde[n],
@@ -1091,14 +1105,6 @@ impl Simulation {
                             }
                         }
                     }
-                    let parcel: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|l| {
-                        let n = first + lane(l);
-                        ParcelProperties {
-                            density: species[kind[n] as usize].density,
-                            radius: radius[n],
-                        }
-                    });
-                    let d: [f64; DRAG_LANES] = std::array::from_fn(|l| drag[first + lane(l)]);
                     let stage = stress.map(|s| &s.stage);
                     let split = match predicted {
                         Some(_) => split_block(&start, &parcel, &d, &gathered, &step, stage),
@@ -1106,7 +1112,10 @@ impl Simulation {
                     };
                     let mut x = [DVec3::ZERO; DRAG_LANES];
                     x[..len].copy_from_slice(pos);
-                    let mut v: [DVec3; DRAG_LANES] = std::array::from_fn(|l| split[l].velocity);
+                    let mut v = [DVec3::ZERO; DRAG_LANES];
+                    for (v, split) in v.iter_mut().zip(&split) {
+                        *v = split.velocity;
+                    }
                     let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
                     move_block(
                         grid,

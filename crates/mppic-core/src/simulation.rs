@@ -742,6 +742,7 @@ impl Simulation {
         let species = &self.species;
         let theta = self.theta_p.as_slice();
         let velocity = &self.fluid_state.velocity;
+        let reads = law.reads();
         self.drag
             .par_chunks_mut(CHUNK)
             .enumerate()
@@ -756,15 +757,26 @@ impl Simulation {
                     let mut inputs = [DragInputs::default(); DRAG_LANES];
                     for (l, input) in inputs.iter_mut().enumerate() {
                         let n = first + l.min(block.len() - 1);
-                        let st = interp.stencil(parcels.position[n]);
-                        let uf = gather_faces(interp, &st, velocity);
-                        let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
                         *input = DragInputs {
                             particle_density: species[parcels.species[n] as usize].density,
                             radius: parcels.radius[n],
-                            fluid_fraction: (1.0 - theta_p).max(MIN_FLUID_FRACTION),
-                            slip_speed: (uf - parcels.velocity[n]).length(),
+                            fluid_fraction: 1.0,
+                            slip_speed: 0.0,
                         };
+                        // Only the gathers the law reads (a constant D
+                        // reads none, Stokes drag no slip).
+                        if !(reads.fluid_fraction || reads.slip_speed) {
+                            continue;
+                        }
+                        let st = interp.stencil(parcels.position[n]);
+                        if reads.fluid_fraction {
+                            let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
+                            input.fluid_fraction = (1.0 - theta_p).max(MIN_FLUID_FRACTION);
+                        }
+                        if reads.slip_speed {
+                            let uf = gather_faces(interp, &st, velocity);
+                            input.slip_speed = (uf - parcels.velocity[n]).length();
+                        }
                     }
                     let d = law.coefficients(&inputs);
                     block.copy_from_slice(&d[..block.len()]);

@@ -85,6 +85,25 @@ pub struct DragInputs {
 /// How many parcels [`DragLaw::coefficients`] takes at once.
 pub const DRAG_LANES: usize = 8;
 
+/// Which interpolated inputs a drag law reads ([`DragLaw::reads`]): a pass
+/// may leave the others at their defaults (θf = 1, slip 0) and skip the
+/// gathers they need. The parcel's density and radius are always read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DragReads {
+    /// Whether [`DragInputs::fluid_fraction`] is read (a θp gather).
+    pub fluid_fraction: bool,
+    /// Whether [`DragInputs::slip_speed`] is read (a u_f gather).
+    pub slip_speed: bool,
+}
+
+impl DragReads {
+    /// Every input.
+    pub const ALL: Self = Self {
+        fluid_fraction: true,
+        slip_speed: true,
+    };
+}
+
 /// One drag law: the coefficient D (1/s) of a parcel. Implementations are
 /// small `Copy` values with the fluid properties folded in.
 pub trait DragLaw: Copy + Send + Sync {
@@ -100,6 +119,13 @@ pub trait DragLaw: Copy + Send + Sync {
     #[inline]
     fn coefficients(&self, p: &[DragInputs; DRAG_LANES]) -> [f64; DRAG_LANES] {
         p.map(|p| self.coefficient(&p))
+    }
+
+    /// The interpolated inputs this law reads (default: all); D must not
+    /// depend on the others.
+    #[inline]
+    fn reads(&self) -> DragReads {
+        DragReads::ALL
     }
 }
 
@@ -185,6 +211,15 @@ impl DragLaw for HinderedStokesLaw {
         4.5 * self.fluid_viscosity / (p.particle_density * p.radius * p.radius)
             * hindrance(p.fluid_fraction)
     }
+
+    /// θf only: Stokes drag does not depend on the slip.
+    #[inline]
+    fn reads(&self) -> DragReads {
+        DragReads {
+            fluid_fraction: true,
+            slip_speed: false,
+        }
+    }
 }
 
 /// A constant D (1/s), problem B's 10⁵ s⁻¹.
@@ -198,6 +233,15 @@ impl DragLaw for ConstantLaw {
     #[inline]
     fn coefficient(&self, _p: &DragInputs) -> f64 {
         self.coefficient
+    }
+
+    /// Nothing interpolated.
+    #[inline]
+    fn reads(&self) -> DragReads {
+        DragReads {
+            fluid_fraction: false,
+            slip_speed: false,
+        }
     }
 }
 
@@ -270,6 +314,42 @@ mod tests {
         density: 1.093,
         viscosity: 1.95e-5,
     };
+
+    /// A law's D does not move when an input it says it does not read
+    /// changes, and the paper's law reads both.
+    #[test]
+    fn reads_are_honest() {
+        let snider = Snider2001Law {
+            fluid_density: AIR.density,
+            fluid_viscosity: AIR.viscosity,
+        };
+        let stokes = HinderedStokesLaw {
+            fluid_viscosity: AIR.viscosity,
+        };
+        let constant = ConstantLaw { coefficient: 1e5 };
+        assert_eq!(snider.reads(), DragReads::ALL);
+        let check = |law: &dyn Fn(&DragInputs) -> f64, reads: DragReads| {
+            for (slip, theta_f) in [(0.0, 1.0), (0.3, 0.5), (40.0, 0.45), (2.0, 0.9)] {
+                let d = law(&inputs(slip, theta_f));
+                if !reads.slip_speed {
+                    assert_eq!(d.to_bits(), law(&inputs(0.0, theta_f)).to_bits());
+                }
+                if !reads.fluid_fraction {
+                    assert_eq!(d.to_bits(), law(&inputs(slip, 1.0)).to_bits());
+                }
+            }
+        };
+        check(&|p| stokes.coefficient(p), stokes.reads());
+        check(&|p| constant.coefficient(p), constant.reads());
+        assert!(!stokes.reads().slip_speed && stokes.reads().fluid_fraction);
+        assert_eq!(
+            constant.reads(),
+            DragReads {
+                fluid_fraction: false,
+                slip_speed: false
+            }
+        );
+    }
 
     fn inputs(slip: f64, theta_f: f64) -> DragInputs {
         DragInputs {

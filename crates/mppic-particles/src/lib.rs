@@ -75,7 +75,7 @@ pub mod stress;
 pub mod update;
 pub mod walls;
 
-pub use drag::{DragInputs, DragLaw, DragModel, FluidProperties};
+pub use drag::{DragInputs, DragLaw, DragModel, DragReads, FluidProperties};
 pub use error::ParticleError;
 pub use injection::{InjectionSpec, InjectionVelocity, Injector};
 pub use ledger::MassLedger;

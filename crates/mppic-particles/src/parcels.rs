@@ -339,11 +339,12 @@ pub fn cell_index_of(grid: &Grid, p: DVec3) -> usize {
         // so that the sort's cell of a parcel is always its stencil's cell,
         // even on a face: cell units by multiplying with 1/h, `max` first so
         // that NaN gives 0, truncated (floor, once negatives are clamped,
-        // without a libm call on baseline x86-64; `as usize` saturates),
+        // without a libm call on baseline x86-64; `as u32` saturates and
+        // converts in fewer instructions than `as usize`),
         // the upper boundary given to the last cell. The interpolation also
         // clamps to n before truncating, which changes no cell.
         let s = ((pa[a] - o[a]) * inverse_h[a]).max(0.0);
-        ijk[a] = (s as usize).min(n[a] - 1);
+        ijk[a] = (s as u32 as usize).min(n[a] - 1);
     }
     grid.cell_index(ijk[0], ijk[1], ijk[2])
 }

@@ -189,43 +189,20 @@ fn soa_parallel(s: &Setup, p: &mut Parcels) {
         });
 }
 
+/// AoS: each block's fields are read out of the parcel structs, run through
+/// the same `block` as SoA, and written back.
 fn aos(s: &Setup, p: &mut [ParcelAos]) {
     for q in p.chunks_mut(DRAG_LANES) {
-        let last = q.len() - 1;
-        let r = |l: usize| &q[l.min(last)];
-        let gathered: [Gathered; DRAG_LANES] =
-            std::array::from_fn(|l| s.table[cell_index_of(&s.grid, r(l).position)]);
-        let velocity: [DVec3; DRAG_LANES] = std::array::from_fn(|l| r(l).velocity);
-        let parcels: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|l| ParcelProperties {
-            density: 2500.0,
-            radius: r(l).radius,
-        });
-        let inputs: [DragInputs; DRAG_LANES] =
-            std::array::from_fn(|l| drag_inputs(&gathered[l], velocity[l], parcels[l].radius));
-        let drag = s.law.coefficients(&inputs);
-        let split = update_block(
-            &velocity,
-            &parcels,
-            &drag,
-            &gathered,
-            &s.step,
-            Some(&s.stage),
-        );
         let n = q.len();
-        let mut position: [DVec3; DRAG_LANES] = std::array::from_fn(|l| r(l).position);
-        let mut velocity = split.map(|p| p.velocity);
-        let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
-        move_block(
-            &s.grid,
-            &s.layout,
-            &s.walls,
-            &mut position[..n],
-            &mut velocity[..n],
-            &mut outcome[..n],
-            s.step.dt,
-        );
-        for (k, r) in q.iter_mut().enumerate() {
-            (r.position, r.velocity) = (position[k], velocity[k]);
+        let mut x = [DVec3::ZERO; DRAG_LANES];
+        let mut u = [DVec3::ZERO; DRAG_LANES];
+        let mut r = [0.0; DRAG_LANES];
+        for (k, parcel) in q.iter().enumerate() {
+            (x[k], u[k], r[k]) = (parcel.position, parcel.velocity, parcel.radius);
+        }
+        block(s, &mut x[..n], &mut u[..n], &r[..n]);
+        for (k, parcel) in q.iter_mut().enumerate() {
+            (parcel.position, parcel.velocity) = (x[k], u[k]);
         }
     }
 }

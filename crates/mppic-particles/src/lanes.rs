@@ -42,8 +42,6 @@ pub trait Real:
     fn is_nan(self) -> Self::Mask;
     /// `if_true` where `mask` holds, `if_false` elsewhere.
     fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
-    /// Whether `mask` holds in any lane.
-    fn any(mask: Self::Mask) -> bool;
     /// The square root.
     fn sqrt(self) -> Self;
     /// `self < other ? self : other` (`minpd`).
@@ -95,10 +93,6 @@ impl Real for f64 {
         } else {
             if_false
         }
-    }
-    #[inline]
-    fn any(mask: bool) -> bool {
-        mask
     }
     #[inline]
     fn sqrt(self) -> Self {
@@ -155,10 +149,6 @@ impl Real for f64x8 {
     #[inline]
     fn select(mask: Self, if_true: Self, if_false: Self) -> Self {
         mask.select(if_true, if_false)
-    }
-    #[inline]
-    fn any(mask: Self) -> bool {
-        mask.any()
     }
     #[inline]
     fn sqrt(self) -> Self {

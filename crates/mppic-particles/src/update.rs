@@ -585,15 +585,16 @@ pub fn update_block(
     step: &StepConstants,
     stress: Option<&StressStage>,
 ) -> [SplitVelocity; DRAG_LANES] {
+    let block = BlockParcels::of(parcels, drag);
     let u_tilde = drag_velocity_of(
         V3::from_lanes(velocity),
-        lanes(parcels.map(|p| p.density)),
-        lanes(*drag),
+        block.density,
+        block.drag,
         V3::from_lanes(&gathered.map(|g| g.fluid_velocity)),
         V3::from_lanes(&gathered.map(|g| g.pressure_gradient)),
         step,
     );
-    split_lanes(u_tilde, parcels, drag, gathered, step, stress)
+    split_lanes(u_tilde, &block, gathered, step, stress)
 }
 
 /// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in SIMD
@@ -609,19 +610,35 @@ pub fn split_block(
 ) -> [SplitVelocity; DRAG_LANES] {
     split_lanes(
         V3::from_lanes(u_tilde),
-        parcels,
-        drag,
+        &BlockParcels::of(parcels, drag),
         gathered,
         step,
         stress,
     )
 }
 
+/// A block's parcel properties and D in lanes, moved in once.
+struct BlockParcels {
+    density: f64x8,
+    radius: f64x8,
+    drag: f64x8,
+}
+
+impl BlockParcels {
+    #[inline]
+    fn of(parcels: &[ParcelProperties; DRAG_LANES], drag: &[f64; DRAG_LANES]) -> Self {
+        Self {
+            density: lanes(parcels.map(|p| p.density)),
+            radius: lanes(parcels.map(|p| p.radius)),
+            drag: lanes(*drag),
+        }
+    }
+}
+
 #[inline]
 fn split_lanes(
     u_tilde: V3<f64x8>,
-    parcels: &[ParcelProperties; DRAG_LANES],
-    drag: &[f64; DRAG_LANES],
+    block: &BlockParcels,
     gathered: &[Gathered; DRAG_LANES],
     step: &StepConstants,
     stress: Option<&StressStage>,
@@ -652,9 +669,9 @@ fn split_lanes(
     };
     let s = split_of(
         u_tilde,
-        lanes(parcels.map(|p| p.density)),
-        lanes(parcels.map(|p| p.radius)),
-        lanes(*drag),
+        block.density,
+        block.radius,
+        block.drag,
         &inputs,
         step,
         stage,

@@ -146,10 +146,10 @@ pub fn move_parcel(
 
 /// [`move_parcel`] for up to [`DRAG_LANES`] parcels, in place: `position`
 /// moves by Δt·`velocity`, `velocity` becomes the velocity after the walls
-/// and `outcome` says where each parcel ended. The parcels that end the
-/// step strictly inside the box move in SIMD lanes, the others through
-/// [`move_parcel`]; each parcel's result is the same bits as its own
-/// [`move_parcel`] call. The three slices have one length, 1 to
+/// and `outcome` says where each parcel ended. The start of the move runs
+/// in SIMD lanes; the parcels whose step ends on or past a boundary go on
+/// from their lane's start through [`move_parcel`]'s crossings. Each
+/// parcel's result is the same bits as its own [`move_parcel`] call. The three slices have one length, 1 to
 /// [`DRAG_LANES`].
 #[inline]
 pub fn move_block(
@@ -180,29 +180,24 @@ pub fn move_block(
     );
     let inside = start.inside.to_bitmask();
     let end = start.end.to_lanes();
+    let lane_of = |v: &V3<f64x8>, k: usize| {
+        DVec3::new(v.x.to_array()[k], v.y.to_array()[k], v.z.to_array()[k])
+    };
     for k in 0..n {
         if inside & (1 << k) != 0 {
             position[k] = end[k];
             outcome[k] = MoveOutcome::Inside;
         } else {
-            (position[k], velocity[k], outcome[k]) =
-                cross_from(grid, layout, reflection, position[k], velocity[k], dt);
+            (position[k], velocity[k], outcome[k]) = cross_boundaries(
+                grid,
+                layout,
+                reflection,
+                lane_of(&start.position, k),
+                velocity[k],
+                lane_of(&start.displacement, k),
+            );
         }
     }
-}
-
-/// [`move_parcel`] out of line, for the parcels of a block that reach a
-/// boundary.
-#[inline(never)]
-fn cross_from(
-    grid: &Grid,
-    layout: &BoundaryLayout,
-    reflection: &WallReflection,
-    position: DVec3,
-    velocity: DVec3,
-    dt: f64,
-) -> (DVec3, DVec3, MoveOutcome) {
-    move_parcel(grid, layout, reflection, position, velocity, dt)
 }
 
 /// The start of a move, for one parcel or a block in lanes.

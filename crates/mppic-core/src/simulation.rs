@@ -42,7 +42,7 @@ use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law, DRAG_
 use mppic_particles::friction::ContactLoad;
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, InjectorState};
 use mppic_particles::ledger::MassLedger;
-use mppic_particles::parcels::{cell_index_of, particle_volume};
+use mppic_particles::parcels::particle_volume;
 use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, PlacementReport};
 use mppic_particles::relief::{OverpackRelief, ReliefField};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
@@ -1085,6 +1085,9 @@ impl Simulation {
                         radius: 0.0,
                     }; DRAG_LANES];
                     let mut d = [0.0; DRAG_LANES];
+                    // Each parcel's cell, from its stencil (the same cell as
+                    // `cell_index_of`, `tests/cell_agreement.rs`).
+                    let mut cells = [0usize; DRAG_LANES];
                     for (l, g) in gathered.iter_mut().enumerate() {
                         let (i, n) = (lane(l), first + lane(l));
                         parcel[l] = ParcelProperties {
@@ -1093,6 +1096,8 @@ impl Simulation {
                         };
                         d[l] = drag[n];
                         let st = interp.stencil(pos[i]);
+                        let [ci, cj, ck] = st.cell.map(|c| c as usize);
+                        cells[l] = grid.cell_index(ci, cj, ck);
                         match predicted {
                             Some(tilde) => start[l] = tilde[n],
                             None => {
@@ -1113,7 +1118,7 @@ impl Simulation {
                                 g.mean_velocity = gather_faces(interp, &st, &mean.velocity);
                             }
                             if let Some(load) = &s.contact_load {
-                                g.contact_load = load.at(cell_index_of(grid, pos[i]));
+                                g.contact_load = load.at(cells[l]);
                             }
                         }
                     }
@@ -1153,7 +1158,7 @@ impl Simulation {
                         if react && split.contact != DVec3::ZERO {
                             // The reaction goes one cell toward rising τ (the
                             // dense side); past the box the boundary takes it.
-                            let home_cell = cell_index_of(grid, pos[k]);
+                            let home_cell = cells[k];
                             let home = grid.cell_ijk(home_cell);
                             let grad = gathered[k].stress_gradient.to_array();
                             for (a, (&j, &g)) in

@@ -706,12 +706,13 @@ impl FluidSolver {
             let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
             clamped += set.prepare(&views[a], u, &mut self.phi[a], min_theta);
         }
-        // Momentum coefficients and the pressure operator.
-        for a in 0..3 {
-            let (u_old, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
-            self.sets[a]
-                .assemble_momentum(&views[a], u_old, gravity[a], dt, rho, &self.geom, &self.phi);
-        }
+        // Momentum coefficients (the three face sets at once: each writes
+        // only its own rows) and the pressure operator.
+        let (geom, phi, velocity) = (&self.geom, &self.phi, &state.velocity);
+        each_set(&mut self.sets, |a, set| {
+            let (u_old, _) = velocity.component(mppic_grid::Axis::ALL[a]);
+            set.assemble_momentum(&views[a], u_old, gravity[a], dt, rho, geom, phi);
+        });
         self.assemble_pressure(&views);
         let pressure_ok = self.pressure.prepare();
 
@@ -808,10 +809,13 @@ impl FluidSolver {
         self.particle_divergence(&views, state);
         let scale = dt / self.cell_volume;
         report.continuity_residual = self.div.iter().fold(0.0f64, |m, d| m.max(d.abs())) * scale;
-        for a in 0..3 {
-            let set = &mut self.sets[a];
-            set.pressure_gradient(state.pressure.as_slice());
+        let pressure = state.pressure.as_slice();
+        each_set(&mut self.sets, |_, set| {
+            set.pressure_gradient(pressure);
             set.extrapolate_gradient();
+        });
+        for a in 0..3 {
+            let set = &self.sets[a];
             let (g, _) = state
                 .pressure_gradient
                 .component_mut(mppic_grid::Axis::ALL[a]);
@@ -840,10 +844,10 @@ impl FluidSolver {
         let control = correction_control(&self.settings.pressure, &self.div, first_rhs_norm);
         let outcome = self.pressure.solve(&self.div, &mut self.p_corr, &control);
         if outcome.residual.is_finite() {
-            for a in 0..3 {
-                let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
-                self.sets[a].correct(u, &self.p_corr);
-            }
+            let p_corr = &self.p_corr;
+            each_component(&mut self.sets, &mut state.velocity, |set, u| {
+                set.correct(u, p_corr)
+            });
             for (p, dp) in state.pressure.as_mut_slice().iter_mut().zip(&self.p_corr) {
                 *p += dp;
             }
@@ -1045,6 +1049,21 @@ fn each_component<R: Send>(
     let ((r_x, r_y), r_z) = rayon::join(
         || rayon::join(|| work(set_x, u_x), || work(set_y, u_y)),
         || work(set_z, u_z),
+    );
+    [r_x, r_y, r_z]
+}
+
+/// Runs `work` on the three face sets at once on rayon's threads, with
+/// each set's axis index; as in [`each_component`], every set runs its own
+/// work in order, so the results do not depend on the thread count.
+fn each_set<R: Send>(
+    sets: &mut [FaceSet; 3],
+    work: impl Fn(usize, &mut FaceSet) -> R + Sync,
+) -> [R; 3] {
+    let [set_x, set_y, set_z] = sets;
+    let ((r_x, r_y), r_z) = rayon::join(
+        || rayon::join(|| work(0, set_x), || work(1, set_y)),
+        || work(2, set_z),
     );
     [r_x, r_y, r_z]
 }

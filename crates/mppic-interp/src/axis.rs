@@ -16,6 +16,22 @@ pub struct AxisStencil {
     pub w_hi: f64,
 }
 
+/// `u` truncated to a node index. Every caller's `u` is a [`AxisMap::unit`]
+/// value (or that plus ½, or its lower clamp at 0 minus ½ and clamped
+/// again), so it lies in `[0, n + ½]`, is never NaN and fits a `u32`: the
+/// truncation is one instruction, without the saturating `as u32`'s checks
+/// for NaN and for the range, which this value cannot need.
+#[inline(always)]
+fn index_of(u: f64) -> u32 {
+    debug_assert!(
+        (0.0..4.0e9).contains(&u),
+        "node coordinate {u} out of range"
+    );
+    // SAFETY: `u` is finite and in `[0, 2³²)` (see above), where the
+    // conversion is defined and equals `u as u32`.
+    unsafe { u.to_int_unchecked::<u32>() }
+}
+
 /// One axis of the grid as seen by the interpolation: origin, inverse
 /// spacing and cell count.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,12 +69,19 @@ impl AxisMap {
         self.h
     }
 
-    /// The position in cell units, clamped to the box `[0, n]`.
+    /// The position in cell units, clamped to the box `[0, n]` (never NaN:
+    /// a NaN position maps to 0, and so does −0).
     #[inline(always)]
     fn unit(&self, x: f64) -> f64 {
         let s = (x - self.origin) * self.inv_h;
-        // `max` first so that NaN maps to 0 rather than escaping.
-        s.max(0.0).min(self.cells as f64)
+        // The lower clamp first, as a comparison that is false for NaN.
+        let s = if s > 0.0 { s } else { 0.0 };
+        let n = self.cells as f64;
+        if s < n {
+            s
+        } else {
+            n
+        }
     }
 
     /// Every directional quantity of one position at once (the position is
@@ -67,14 +90,14 @@ impl AxisMap {
     pub fn all(&self, x: f64) -> (AxisStencil, AxisStencil, u32, u32) {
         let u = self.unit(x);
         let n = self.cells;
-        let cell = (u as u32).min(n - 1);
+        let cell = index_of(u).min(n - 1);
         let face = AxisStencil {
             lo: cell,
             hi: cell + 1,
             w_lo: 1.0 - (u - cell as f64).clamp(0.0, 1.0),
             w_hi: (u - cell as f64).clamp(0.0, 1.0),
         };
-        let nearest = ((u + 0.5) as u32).min(n);
+        let nearest = index_of(u + 0.5).min(n);
         (self.centre_of_unit(u), face, nearest, cell)
     }
 
@@ -99,7 +122,7 @@ impl AxisMap {
         // it into precomputed factors made the coloured scatter of
         // `benches/map_and_back.rs` about 20 % slower.
         let s = u - 0.5;
-        let lo = (s.max(0.0) as u32).min(n - 2);
+        let lo = index_of(if s > 0.0 { s } else { 0.0 }).min(n - 2);
         let frac = (s - lo as f64).clamp(0.0, 1.0);
         AxisStencil {
             lo,
@@ -112,7 +135,7 @@ impl AxisMap {
     /// Cell index containing `x` (the upper boundary belongs to the last cell).
     #[inline]
     pub fn cell(&self, x: f64) -> u32 {
-        (self.unit(x) as u32).min(self.cells - 1)
+        index_of(self.unit(x)).min(self.cells - 1)
     }
 
     /// The centre-node operator at `x`: a hat between the bracketing cell
@@ -126,7 +149,7 @@ impl AxisMap {
     #[inline]
     pub fn face(&self, x: f64) -> AxisStencil {
         let s = self.unit(x);
-        let lo = (s as u32).min(self.cells - 1);
+        let lo = index_of(s).min(self.cells - 1);
         let frac = (s - lo as f64).clamp(0.0, 1.0);
         AxisStencil {
             lo,
@@ -141,7 +164,7 @@ impl AxisMap {
     /// cell centres moves volume between those cells across this face.
     #[inline]
     pub fn nearest_face(&self, x: f64) -> u32 {
-        ((self.unit(x) + 0.5) as u32).min(self.cells)
+        index_of(self.unit(x) + 0.5).min(self.cells)
     }
 
     /// Derivative of the centre operator at `x` with respect to `x` for the

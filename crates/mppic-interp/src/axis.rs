@@ -91,11 +91,14 @@ impl AxisMap {
         let u = self.unit(x);
         let n = self.cells;
         let cell = index_of(u).min(n - 1);
+        // u − cell is exact and in [0, 1] (u ∈ [0, n], cell = ⌊u⌋, or n − 1
+        // at u = n), so the face weights need no clamp.
+        let frac = u - cell as f64;
         let face = AxisStencil {
             lo: cell,
             hi: cell + 1,
-            w_lo: 1.0 - (u - cell as f64).clamp(0.0, 1.0),
-            w_hi: (u - cell as f64).clamp(0.0, 1.0),
+            w_lo: 1.0 - frac,
+            w_hi: frac,
         };
         let nearest = index_of(u + 0.5).min(n);
         (self.centre_of_unit(u), face, nearest, cell)
@@ -150,7 +153,8 @@ impl AxisMap {
     pub fn face(&self, x: f64) -> AxisStencil {
         let s = self.unit(x);
         let lo = index_of(s).min(self.cells - 1);
-        let frac = (s - lo as f64).clamp(0.0, 1.0);
+        // Exact and in [0, 1], as in `all`.
+        let frac = s - lo as f64;
         AxisStencil {
             lo,
             hi: lo + 1,

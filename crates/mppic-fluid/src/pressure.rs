@@ -28,10 +28,12 @@ const CHUNK: usize = 4096;
 pub(crate) const PAR_MIN: usize = 1 << 15;
 
 /// A raw pointer shared by the rows of a red–black half sweep, which write
-/// disjoint cells and read only cells nobody writes during the sweep.
+/// disjoint cells and read only cells nobody writes during the sweep, or by
+/// the disjoint chunks of [`reduce_chunks_mut`].
 #[derive(Clone, Copy)]
 struct SyncPtr(*mut f64);
-// SAFETY: used only under the disjointness contract of `Stencil::gs_row`.
+// SAFETY: used only under the disjointness contracts of `Stencil::gs_row`
+// and `reduce_chunks_mut`.
 unsafe impl Send for SyncPtr {}
 // SAFETY: as above.
 unsafe impl Sync for SyncPtr {}
@@ -198,6 +200,68 @@ impl Stencil {
         }
     }
 
+    /// [`Stencil::gauss_seidel_colour`] of `first`, then of the other
+    /// colour, with the same bits, in one pass over the planes when the
+    /// sweep runs on one thread: the second colour's plane k − 1 is swept
+    /// right after the first colour's plane k. Its cells read first-colour
+    /// cells of planes k − 2 ..= k only, all swept by then; the first
+    /// colour's plane k reads second-colour cells of planes k − 1 ..= k + 1,
+    /// none swept yet. Every cell thus reads what it reads in two passes,
+    /// while each plane is read from memory about once instead of twice.
+    /// `from_zero`: the first colour's half sweep is [`first_red`]'s (x = 0
+    /// before it; `first` must be 0).
+    fn gauss_seidel_pair(
+        &self,
+        b: &[f64],
+        inv_diag: &[f64],
+        x: &mut [f64],
+        first: usize,
+        from_zero: bool,
+    ) {
+        let n = self.len();
+        let second = 1 - first;
+        if n >= PAR_MIN && rayon::current_num_threads() > 1 {
+            // Planes of one colour in parallel, as before.
+            if from_zero {
+                first_red(self.dims, b, inv_diag, x);
+            } else {
+                self.gauss_seidel_colour(b, inv_diag, x, first);
+            }
+            self.gauss_seidel_colour(b, inv_diag, x, second);
+            return;
+        }
+        assert!(b.len() == n && inv_diag.len() == n && x.len() == n);
+        assert!(!from_zero || first == 0, "the sweep from zero is red");
+        if n == 0 {
+            return;
+        }
+        let [nx, ny, nz] = self.dims;
+        let sz = nx * ny;
+        let ptr = SyncPtr(x.as_mut_ptr());
+        let rows = |k: usize, colour: usize| {
+            for j in 0..ny {
+                // SAFETY: `ptr` points to the `n` cells of `x`, borrowed
+                // mutably for this call and used by this thread only.
+                unsafe { self.gs_row(b, inv_diag, ptr, j, k, colour) };
+            }
+        };
+        for k in 0..=nz {
+            if k < nz {
+                if from_zero {
+                    // SAFETY: as above; plane k's cells, no other reference
+                    // to them alive.
+                    let xp = unsafe { std::slice::from_raw_parts_mut(ptr.get().add(k * sz), sz) };
+                    first_red_plane(self.dims, b, inv_diag, k, xp);
+                } else {
+                    rows(k, first);
+                }
+            }
+            if k > 0 {
+                rows(k - 1, second);
+            }
+        }
+    }
+
     /// Gauss–Seidel update of the cells of `colour` on row (`j`, `k`).
     ///
     /// # Safety
@@ -358,7 +422,7 @@ impl Stencil {
 
 /// Dot product of one reduction chunk (four interleaved partial sums).
 #[inline]
-fn dot_chunk(ca: &[f64], cb: &[f64]) -> f64 {
+pub(crate) fn dot_chunk(ca: &[f64], cb: &[f64]) -> f64 {
     let mut s = [0.0f64; 4];
     let mut ia = ca.chunks_exact(4);
     let mut ib = cb.chunks_exact(4);
@@ -660,22 +724,12 @@ impl Multigrid {
         }
         {
             let Level {
-                dims,
-                op,
-                inv_diag,
-                x,
-                b,
-                ..
+                op, inv_diag, x, b, ..
             } = &mut self.levels[l];
             let op = if l == 0 { finest } else { &*op };
             for s in 0..self.sweeps {
-                if s == 0 {
-                    // The first red half sweep from x = 0 reads only zeros.
-                    first_red(*dims, b, inv_diag, x);
-                } else {
-                    op.gauss_seidel_colour(b, inv_diag, x, 0);
-                }
-                op.gauss_seidel_colour(b, inv_diag, x, 1);
+                // The first red half sweep from x = 0 reads only zeros.
+                op.gauss_seidel_pair(b, inv_diag, x, 0, s == 0);
             }
             if self.sweeps == 0 {
                 x.fill(0.0);
@@ -703,8 +757,7 @@ impl Multigrid {
             prolong_add(fine.dims, &mut fine.x, coarse.shift, coarse.dims, &coarse.x);
             let op = if l == 0 { finest } else { &fine.op };
             for _ in 0..self.sweeps {
-                op.gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 1);
-                op.gauss_seidel_colour(&fine.b, &fine.inv_diag, &mut fine.x, 0);
+                op.gauss_seidel_pair(&fine.b, &fine.inv_diag, &mut fine.x, 1, false);
             }
         }
     }
@@ -784,25 +837,8 @@ fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f6
 
 /// The red half sweep from x = 0: x = b / diag on red cells, 0 on black.
 fn first_red(dims: [usize; 3], b: &[f64], inv_diag: &[f64], x: &mut [f64]) {
-    let [nx, ny, _] = dims;
-    let sz = nx * ny;
-    let plane = |k: usize, xp: &mut [f64]| {
-        let off = k * sz;
-        for j in 0..ny {
-            let r = nx * j;
-            let start = (j + k) % 2;
-            let xr = &mut xp[r..r + nx];
-            let br = &b[off + r..off + r + nx];
-            let ir = &inv_diag[off + r..off + r + nx];
-            for i in 0..nx {
-                xr[i] = if (i + start).is_multiple_of(2) {
-                    br[i] * ir[i]
-                } else {
-                    0.0
-                };
-            }
-        }
-    };
+    let sz = dims[0] * dims[1];
+    let plane = |k: usize, xp: &mut [f64]| first_red_plane(dims, b, inv_diag, k, xp);
     if x.len() >= PAR_MIN {
         x.par_chunks_mut(sz)
             .enumerate()
@@ -811,6 +847,87 @@ fn first_red(dims: [usize; 3], b: &[f64], inv_diag: &[f64], x: &mut [f64]) {
         for (k, xp) in x.chunks_mut(sz).enumerate() {
             plane(k, xp);
         }
+    }
+}
+
+/// [`first_red`] on plane `k` (`xp`, the plane's cells).
+#[inline]
+fn first_red_plane(dims: [usize; 3], b: &[f64], inv_diag: &[f64], k: usize, xp: &mut [f64]) {
+    let [nx, ny, _] = dims;
+    let off = k * nx * ny;
+    for j in 0..ny {
+        let r = nx * j;
+        let start = (j + k) % 2;
+        let xr = &mut xp[r..r + nx];
+        let br = &b[off + r..off + r + nx];
+        let ir = &inv_diag[off + r..off + r + nx];
+        for i in 0..nx {
+            xr[i] = if (i + start).is_multiple_of(2) {
+                br[i] * ir[i]
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+/// A per-chunk reduction of [`reduce_chunks_mut`]: the identity and the
+/// combining operation of one value.
+#[derive(Clone, Copy)]
+pub(crate) enum Reduce {
+    /// A sum from 0, in chunk order: with [`dot_chunk`] on each chunk, the
+    /// same bits as [`dot`].
+    Sum,
+    /// A max from 0 (exact in any order): as [`chunked_max`].
+    Max,
+}
+
+impl Reduce {
+    #[inline]
+    fn combine(self, acc: f64, value: f64) -> f64 {
+        match self {
+            Reduce::Sum => acc + value,
+            Reduce::Max => acc.max(value),
+        }
+    }
+}
+
+/// `body(offset, chunks)` on the fixed chunks of `M` equally long vectors,
+/// in parallel on long vectors, each chunk returning `N` values that are
+/// reduced as `reduce` says, in chunk order. A loop that writes a vector
+/// and a dot product or max of what it wrote thus read each chunk once,
+/// while it is in cache, with the bits of the separate [`dot`] and
+/// [`chunked_max`]. `partials` is scratch for the parallel case (no
+/// thread-local state, so a reduction may run inside another).
+pub(crate) fn reduce_chunks_mut<const M: usize, const N: usize>(
+    vectors: [&mut [f64]; M],
+    partials: &mut Vec<f64>,
+    reduce: [Reduce; N],
+    body: impl Fn(usize, [&mut [f64]; M]) -> [f64; N] + Sync,
+) -> [f64; N] {
+    let n = vectors[0].len();
+    assert!(vectors.iter().all(|v| v.len() == n));
+    let chunks = n.div_ceil(CHUNK);
+    let ptrs = vectors.map(|v| SyncPtr(v.as_mut_ptr()));
+    let chunk = |c: usize| -> [&mut [f64]; M] {
+        let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+        // SAFETY: the vectors are distinct (each came as its own `&mut`),
+        // chunk `c`'s range lies inside each and no other chunk's overlaps
+        // it, and every chunk index is handed out once below.
+        ptrs.map(|p| unsafe { std::slice::from_raw_parts_mut(p.get().add(lo), hi - lo) })
+    };
+    let fold = |acc: [f64; N], v: &[f64]| -> [f64; N] {
+        std::array::from_fn(|k| reduce[k].combine(acc[k], v[k]))
+    };
+    if n < PAR_MIN {
+        (0..chunks).fold([0.0; N], |acc, c| fold(acc, &body(c * CHUNK, chunk(c))))
+    } else {
+        partials.resize(chunks * N, 0.0);
+        partials
+            .par_chunks_mut(N)
+            .enumerate()
+            .for_each(|(c, out)| out.copy_from_slice(&body(c * CHUNK, chunk(c))));
+        partials.chunks(N).fold([0.0; N], fold)
     }
 }
 
@@ -1280,6 +1397,58 @@ impl PressureSystem {
 mod tests {
     use super::*;
     use crate::{PressureSolver, SolverControl};
+
+    /// A loop's write fused with its reductions gives the bits of the
+    /// separate passes (`dot`, `chunked_max`), below and above the length
+    /// where the chunks run in parallel, on one and on two threads.
+    #[test]
+    fn fused_reductions_are_the_separate_passes_bit_for_bit() {
+        for n in [1, 5, CHUNK, 3 * CHUNK + 7, PAR_MIN + 3 * CHUNK + 5] {
+            let a: Vec<f64> = (0..n)
+                .map(|i| ((i * 7919) % 1013) as f64 * 1e-3 - 0.4)
+                .collect();
+            let b: Vec<f64> = (0..n)
+                .map(|i| ((i * 104729) % 997) as f64 * 3e-3 - 1.1)
+                .collect();
+            // Separate passes: y = a − 0.3 b, then y·b and max |y|.
+            let y: Vec<f64> = a.iter().zip(&b).map(|(a, b)| a - 0.3 * b).collect();
+            let want_dot = dot(&y, &b);
+            let want_max = chunked_max(n, |r| y[r].iter().fold(0.0f64, |m, v| m.max(v.abs())));
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let (mut x, mut partials) = (a.clone(), Vec::new());
+                let [got_dot, got_max] = pool.install(|| {
+                    reduce_chunks_mut(
+                        [&mut x],
+                        &mut partials,
+                        [Reduce::Sum, Reduce::Max],
+                        |o, [xc]| {
+                            let mut m = 0.0f64;
+                            for (t, v) in xc.iter_mut().enumerate() {
+                                *v -= 0.3 * b[o + t];
+                                m = m.max(v.abs());
+                            }
+                            [dot_chunk(xc, &b[o..o + xc.len()]), m]
+                        },
+                    )
+                });
+                assert_eq!(x, y, "n {n}");
+                assert_eq!(
+                    got_dot.to_bits(),
+                    want_dot.to_bits(),
+                    "n {n}, {threads} threads"
+                );
+                assert_eq!(
+                    got_max.to_bits(),
+                    want_max.to_bits(),
+                    "n {n}, {threads} threads"
+                );
+            }
+        }
+    }
 
     /// A pinned 7-point operator with cell sizes `h` and a factor-3 jump.
     fn operator(sys: &mut PressureSystem, h: [f64; 3]) {

@@ -5,7 +5,8 @@ use faer::sparse::{SparseRowMat, SymbolicSparseRowMat};
 use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Side};
 
 use crate::pressure::{
-    chunked_max, dot, for_chunks_mut, for_chunks_mut2, PressureSystem, SolveOutcome,
+    chunked_max, dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut,
+    PressureSystem, Reduce, SolveOutcome,
 };
 use crate::{
     Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, PackedCoupling,
@@ -192,6 +193,8 @@ struct FaceSet {
     grad: Vec<f64>,
     /// BiCGSTAB scratch ([`MOMENTUM_WORK`] vectors; `work[0]` is the residual).
     work: [Vec<f64>; MOMENTUM_WORK],
+    /// Per-chunk partial sums of the fused reductions in BiCGSTAB.
+    partials: Vec<f64>,
     /// The momentum scale of [`FaceSet::residual`], when `grad`, `rhs` and
     /// `work[0]` (= rhs − A u) are still those of the current u and p: the
     /// next outer iteration's momentum solve starts from them instead of
@@ -399,6 +402,7 @@ impl FaceSet {
             rhs: vec![0.0; n],
             grad: vec![0.0; n],
             work: std::array::from_fn(|_| vec![0.0; n]),
+            partials: Vec::new(),
             fresh_scale: None,
             a_p: vec![1.0; n],
             row_ptr,
@@ -1329,31 +1333,35 @@ impl FaceSet {
     /// (the construction above) and read in that order; shorter rows find
     /// each entry's column from its direction ([`column`]).
     fn apply(&self, x: &[f64], y: &mut [f64]) {
+        for_chunks_mut(y, |off, yc| self.apply_rows(x, off, yc));
+    }
+
+    /// Rows `off..off + y.len()` of y = A x (see [`FaceSet::apply`]).
+    #[inline]
+    fn apply_rows(&self, x: &[f64], off: usize, y: &mut [f64]) {
         let vals = &self.values;
         let (rp, masks, offsets) = (&self.row_ptr, &self.row_mask, &self.column_offsets);
         let [sx, sy, sz] = self.strides;
-        for_chunks_mut(y, |off, yc| {
-            for (t, yi) in yc.iter_mut().enumerate() {
-                let row = off + t;
-                let (s, e) = (rp[row] as usize, rp[row + 1] as usize);
-                let mut v = 0.0;
-                if e - s == 7 {
-                    let a = &vals[s..e];
-                    v += a[0] * x[row - sz];
-                    v += a[1] * x[row - sy];
-                    v += a[2] * x[row - sx];
-                    v += a[3] * x[row];
-                    v += a[4] * x[row + sx];
-                    v += a[5] * x[row + sy];
-                    v += a[6] * x[row + sz];
-                } else {
-                    for (a, &dir) in vals[s..e].iter().zip(row_dirs(masks[row])) {
-                        v += a * x[column(offsets, row, dir)];
-                    }
+        for (t, yi) in y.iter_mut().enumerate() {
+            let row = off + t;
+            let (s, e) = (rp[row] as usize, rp[row + 1] as usize);
+            let mut v = 0.0;
+            if e - s == 7 {
+                let a = &vals[s..e];
+                v += a[0] * x[row - sz];
+                v += a[1] * x[row - sy];
+                v += a[2] * x[row - sx];
+                v += a[3] * x[row];
+                v += a[4] * x[row + sx];
+                v += a[5] * x[row + sy];
+                v += a[6] * x[row + sz];
+            } else {
+                for (a, &dir) in vals[s..e].iter().zip(row_dirs(masks[row])) {
+                    v += a * x[column(offsets, row, dir)];
                 }
-                *yi = v;
             }
-        });
+            *yi = v;
+        }
     }
 
     /// Scale of the momentum terms: max over unknown nodes of
@@ -1394,6 +1402,7 @@ impl FaceSet {
         let maxabs =
             |x: &[f64]| chunked_max(x.len(), |r| x[r].iter().fold(0.0f64, |m, v| m.max(v.abs())));
         let a_p = &self.a_p;
+        let mut partials = std::mem::take(&mut self.partials);
         let mut res = maxabs(r);
         let mut it = 0;
         let mut ok = res <= target;
@@ -1402,9 +1411,15 @@ impl FaceSet {
             p.fill(0.0);
             v.fill(0.0);
             let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+            // r̂·r of the current r: computed here once, then by the last
+            // update of each iteration, as it writes r.
+            let mut rho_new = dot(rhat, r);
+            // Every dot product and max below is taken, chunk by chunk, by
+            // the loop that wrote its vector ([`reduce_chunks_mut`]): the
+            // same values, bit for bit, as separate passes of `dot` and
+            // `maxabs`, with a third fewer passes over memory.
             while it < control.max_iterations {
                 it += 1;
-                let rho_new = dot(rhat, r);
                 if rho_new == 0.0 || !rho_new.is_finite() {
                     break;
                 }
@@ -1418,45 +1433,72 @@ impl FaceSet {
                         yc[t] = pc[t] / a_p[i];
                     }
                 });
-                self.apply(yz, v);
-                let rv = dot(rhat, v);
+                // v = A y, and r̂·v.
+                let (yy, hat) = (&*yz, &*rhat);
+                let [rv] =
+                    reduce_chunks_mut([&mut **v], &mut partials, [Reduce::Sum], |o, [vc]| {
+                        self.apply_rows(yy, o, vc);
+                        [dot_chunk(&hat[o..o + vc.len()], vc)]
+                    });
                 if rv == 0.0 || !rv.is_finite() {
                     break;
                 }
                 alpha = rho / rv;
-                let (vv, yy) = (&*v, &*yz);
-                // u += α y; s = r − α v, in r.
-                for_chunks_mut2(u, r, |o, uc, sc| {
-                    for t in 0..uc.len() {
-                        let i = o + t;
-                        uc[t] += alpha * yy[i];
-                        sc[t] -= alpha * vv[i];
-                    }
-                });
-                res = maxabs(r);
+                // u += α y; s = r − α v, in r; max |s|; z = s/a_P, in the
+                // vector of y (each y read before its z is written).
+                let vv = &*v;
+                let [s_max] = reduce_chunks_mut(
+                    [&mut *u, &mut **r, &mut **yz],
+                    &mut partials,
+                    [Reduce::Max],
+                    |o, [uc, sc, zc]| {
+                        let mut m = 0.0f64;
+                        for t in 0..uc.len() {
+                            let i = o + t;
+                            uc[t] += alpha * zc[t];
+                            sc[t] -= alpha * vv[i];
+                            m = m.max(sc[t].abs());
+                            zc[t] = sc[t] / a_p[i];
+                        }
+                        [m]
+                    },
+                );
+                res = s_max;
                 if res <= target {
                     ok = true;
                     break;
                 }
-                let ss = &*r;
-                for_chunks_mut(yz, |o, zc| {
-                    for t in 0..zc.len() {
-                        zc[t] = ss[o + t] / a_p[o + t];
-                    }
-                });
-                self.apply(yz, t);
-                let tt = dot(t, t);
-                omega = if tt > 0.0 { dot(t, r) / tt } else { 0.0 };
-                let (zz, tt) = (&*yz, &*t);
-                // u += ω z; r = s − ω t, in r.
-                for_chunks_mut2(u, r, |o, uc, rc| {
-                    for q in 0..uc.len() {
-                        let i = o + q;
-                        uc[q] += omega * zz[i];
-                        rc[q] -= omega * tt[i];
-                    }
-                });
-                res = maxabs(r);
+                // t = A z, t·t and t·s.
+                let (zz, ss) = (&*yz, &*r);
+                let [tt, ts] = reduce_chunks_mut(
+                    [&mut **t],
+                    &mut partials,
+                    [Reduce::Sum, Reduce::Sum],
+                    |o, [tc]| {
+                        self.apply_rows(zz, o, tc);
+                        [dot_chunk(tc, tc), dot_chunk(tc, &ss[o..o + tc.len()])]
+                    },
+                );
+                omega = if tt > 0.0 { ts / tt } else { 0.0 };
+                // u += ω z; r = s − ω t, in r; max |r| and r̂·r.
+                let (zz, tv, hat) = (&*yz, &*t, &*rhat);
+                let [r_max, rho_next] = reduce_chunks_mut(
+                    [&mut *u, &mut **r],
+                    &mut partials,
+                    [Reduce::Max, Reduce::Sum],
+                    |o, [uc, rc]| {
+                        let mut m = 0.0f64;
+                        for q in 0..uc.len() {
+                            let i = o + q;
+                            uc[q] += omega * zz[i];
+                            rc[q] -= omega * tv[i];
+                            m = m.max(rc[q].abs());
+                        }
+                        [m, dot_chunk(&hat[o..o + rc.len()], rc)]
+                    },
+                );
+                res = r_max;
+                rho_new = rho_next;
                 if res <= target {
                     ok = true;
                     break;
@@ -1466,6 +1508,7 @@ impl FaceSet {
                 }
             }
         }
+        self.partials = partials;
         self.work = w;
         (it, ok && res.is_finite())
     }

@@ -1339,29 +1339,34 @@ impl FaceSet {
     /// Rows `off..off + y.len()` of y = A x (see [`FaceSet::apply`]).
     #[inline]
     fn apply_rows(&self, x: &[f64], off: usize, y: &mut [f64]) {
+        for (t, yi) in y.iter_mut().enumerate() {
+            *yi = self.row_times(x, off + t);
+        }
+    }
+
+    /// (A x) of one row, its entries summed in stored order.
+    #[inline(always)]
+    fn row_times(&self, x: &[f64], row: usize) -> f64 {
         let vals = &self.values;
         let (rp, masks, offsets) = (&self.row_ptr, &self.row_mask, &self.column_offsets);
         let [sx, sy, sz] = self.strides;
-        for (t, yi) in y.iter_mut().enumerate() {
-            let row = off + t;
-            let (s, e) = (rp[row] as usize, rp[row + 1] as usize);
-            let mut v = 0.0;
-            if e - s == 7 {
-                let a = &vals[s..e];
-                v += a[0] * x[row - sz];
-                v += a[1] * x[row - sy];
-                v += a[2] * x[row - sx];
-                v += a[3] * x[row];
-                v += a[4] * x[row + sx];
-                v += a[5] * x[row + sy];
-                v += a[6] * x[row + sz];
-            } else {
-                for (a, &dir) in vals[s..e].iter().zip(row_dirs(masks[row])) {
-                    v += a * x[column(offsets, row, dir)];
-                }
+        let (s, e) = (rp[row] as usize, rp[row + 1] as usize);
+        let mut v = 0.0;
+        if e - s == 7 {
+            let a = &vals[s..e];
+            v += a[0] * x[row - sz];
+            v += a[1] * x[row - sy];
+            v += a[2] * x[row - sx];
+            v += a[3] * x[row];
+            v += a[4] * x[row + sx];
+            v += a[5] * x[row + sy];
+            v += a[6] * x[row + sz];
+        } else {
+            for (a, &dir) in vals[s..e].iter().zip(row_dirs(masks[row])) {
+                v += a * x[column(offsets, row, dir)];
             }
-            *yi = v;
         }
+        v
     }
 
     /// Scale of the momentum terms: max over unknown nodes of
@@ -1548,21 +1553,21 @@ impl FaceSet {
     ///
     /// (A the momentum matrix, whose off-diagonal entries are −a_nb), so that
     /// a second pressure correction can restore continuity. Fixed nodes do
-    /// not move. Uses the first two BiCGSTAB work vectors.
+    /// not move. Uses the first BiCGSTAB work vector.
     fn add_neighbour_correction(&mut self, u: &mut [f64], p_corr: &[f64]) {
         let mut w = std::mem::take(&mut self.work);
         {
-            let [first, second, ..] = &mut w;
+            let [first, ..] = &mut w;
             first.fill(0.0);
             self.correct(first, p_corr);
-            self.apply(first, second);
-            let (du, adu) = (&*first, &*second);
+            // (A u')_row where it is used: no vector of A u' is stored.
+            let du = &*first;
             let this = &*self;
             for_chunks_mut(u, |o, uc| {
                 for (t, ui) in uc.iter_mut().enumerate() {
                     let idx = o + t;
                     if this.kind[idx] != NodeKind::Fixed {
-                        *ui += du[idx] - adu[idx] / this.a_sum[idx];
+                        *ui += du[idx] - this.row_times(du, idx) / this.a_sum[idx];
                     }
                 }
             });
@@ -1588,19 +1593,33 @@ impl FaceSet {
     /// compute first from the same u and p.
     fn residual(&mut self, u: &[f64]) -> (f64, f64) {
         let mut w = std::mem::take(&mut self.work);
-        self.residual_vector(u, &mut w[0]);
-        let r = &w[0];
-        let num = chunked_max(self.len(), |range| {
-            let mut m = 0.0f64;
-            for idx in range {
-                if self.kind[idx] != NodeKind::Fixed {
-                    m = m.max(r[idx].abs());
+        let mut partials = std::mem::take(&mut self.partials);
+        // One pass: r = rhs − A u row by row, with the two maxima of
+        // `residual_vector` + max |r| + `momentum_scale` (the same bits).
+        let this = &*self;
+        let [num, scale] = reduce_chunks_mut(
+            [&mut w[0]],
+            &mut partials,
+            [Reduce::Max, Reduce::Max],
+            |o, [rc]| {
+                let (mut m, mut den) = (0.0f64, 0.0f64);
+                for (t, ri) in rc.iter_mut().enumerate() {
+                    let idx = o + t;
+                    *ri = this.rhs[idx] - this.row_times(u, idx);
+                    if this.kind[idx] != NodeKind::Fixed {
+                        m = m.max(ri.abs());
+                        den = den.max(
+                            this.base_rhs[idx].abs()
+                                + (this.c[idx] * this.grad[idx]).abs()
+                                + (this.a_p[idx] * u[idx]).abs(),
+                        );
+                    }
                 }
-            }
-            m
-        });
+                [m, den]
+            },
+        );
+        self.partials = partials;
         self.work = w;
-        let scale = self.momentum_scale(u);
         self.fresh_scale = Some(scale);
         (num, scale)
     }

@@ -114,6 +114,40 @@ impl Stencil {
         }
     }
 
+    /// `r = b − A x`, row by row (each row's `A x` then `b −` it while the
+    /// row is in cache): the bits of [`Stencil::apply`] followed by the
+    /// subtraction.
+    pub fn residual(&self, x: &[f64], b: &[f64], r: &mut [f64]) {
+        let n = self.len();
+        assert!(
+            x.len() == n && b.len() == n && r.len() == n,
+            "stencil residual: length mismatch"
+        );
+        if n == 0 {
+            return;
+        }
+        let [nx, ny, _] = self.dims;
+        let sz = nx * ny;
+        let plane = |k: usize, rp: &mut [f64]| {
+            for (j, rr) in rp.chunks_exact_mut(nx).enumerate() {
+                self.apply_row(x, rr, j, k);
+                let br = &b[k * sz + j * nx..][..nx];
+                for (ri, bi) in rr.iter_mut().zip(br) {
+                    *ri = bi - *ri;
+                }
+            }
+        };
+        if n >= PAR_MIN {
+            r.par_chunks_mut(sz)
+                .enumerate()
+                .for_each(|(k, rp)| plane(k, rp));
+        } else {
+            for (k, rp) in r.chunks_mut(sz).enumerate() {
+                plane(k, rp);
+            }
+        }
+    }
+
     /// Row (`j`, `k`) of `y = A x` into `y` (length nx).
     #[inline]
     fn apply_row(&self, x: &[f64], y: &mut [f64], j: usize, k: usize) {
@@ -740,13 +774,7 @@ impl Multigrid {
             let fine = &mut head[l];
             let coarse = &mut tail[0];
             let op = if l == 0 { finest } else { &fine.op };
-            op.apply(&fine.x, &mut fine.r);
-            let (r, b) = (&mut fine.r, &fine.b);
-            for_chunks_mut(r, |off, rc| {
-                for (ri, bi) in rc.iter_mut().zip(&b[off..]) {
-                    *ri = bi - *ri;
-                }
-            });
+            op.residual(&fine.x, &fine.b, &mut fine.r);
             aggregate_sum(fine.dims, &fine.r, coarse.shift, coarse.dims, &mut coarse.b);
         }
         self.cycle(l + 1, finest);
@@ -1332,12 +1360,7 @@ impl PressureSystem {
         control: &SolverControl,
         bnorm: f64,
     ) -> SolveOutcome {
-        self.op.apply(x, &mut self.r);
-        for_chunks_mut(&mut self.r, |off, rc| {
-            for (ri, bi) in rc.iter_mut().zip(&b[off..]) {
-                *ri = bi - *ri;
-            }
-        });
+        self.op.residual(x, b, &mut self.r);
         let r0 = dot(&self.r, &self.r).sqrt();
         let target = (control.relative_tolerance * bnorm).max(control.absolute_tolerance);
         let mut res = r0;

@@ -1325,18 +1325,14 @@ impl FaceSet {
         self.rhs = rhs;
     }
 
-    /// y = A x with the momentum matrix (rows in parallel on large sets;
-    /// each row is summed in its stored order).
+    /// Rows `off..off + y.len()` of y = A x with the momentum matrix, each
+    /// row summed in its stored order (callers run chunks of rows in
+    /// parallel on large sets).
     ///
     /// A row with all seven entries (every node not next to the set's
     /// boundary) is stored as −z, −y, −x, diagonal, +x, +y, +z neighbours
     /// (the construction above) and read in that order; shorter rows find
     /// each entry's column from its direction ([`column`]).
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        for_chunks_mut(y, |off, yc| self.apply_rows(x, off, yc));
-    }
-
-    /// Rows `off..off + y.len()` of y = A x (see [`FaceSet::apply`]).
     #[inline]
     fn apply_rows(&self, x: &[f64], off: usize, y: &mut [f64]) {
         for (t, yi) in y.iter_mut().enumerate() {
@@ -1369,46 +1365,32 @@ impl FaceSet {
         v
     }
 
-    /// Scale of the momentum terms: max over unknown nodes of
-    /// |b| + |c ∇p| + a_P |u| (N).
-    fn momentum_scale(&self, u: &[f64]) -> f64 {
-        chunked_max(self.len(), |r| {
-            let mut den = 0.0f64;
-            for idx in r {
-                if self.kind[idx] != NodeKind::Fixed {
-                    den = den.max(
-                        self.base_rhs[idx].abs()
-                            + (self.c[idx] * self.grad[idx]).abs()
-                            + (self.a_p[idx] * u[idx]).abs(),
-                    );
-                }
-            }
-            den
-        })
-    }
-
     /// BiCGSTAB with a Jacobi preconditioner on the momentum system,
     /// stopping on max |r| ≤ rel · scale (the outer residual's measure) or
     /// ≤ abs. Returns (iterations, converged).
     fn solve_momentum(&mut self, u: &mut [f64], control: &crate::SolverControl) -> (usize, bool) {
         let fresh = self.fresh_scale.take();
-        let scale = fresh.unwrap_or_else(|| self.momentum_scale(u));
-        let target = (control.relative_tolerance * scale).max(control.absolute_tolerance);
         let mut w = std::mem::take(&mut self.work);
+        let mut partials = std::mem::take(&mut self.partials);
         // Six vectors: s = r − α v is formed in r (r is not read again
         // before the next residual, which is written over it), and the
         // preconditioned y = p/a_P and z = s/a_P share one vector (y is dead
         // once u has taken α y, before z is formed). The arithmetic is that
         // of the textbook eight-vector form, value for value.
         let [r, rhat, p, v, yz, t] = &mut w;
-        if fresh.is_none() {
-            self.residual_vector(u, r);
-        }
-        let maxabs =
-            |x: &[f64]| chunked_max(x.len(), |r| x[r].iter().fold(0.0f64, |m, v| m.max(v.abs())));
+        let (mut res, scale) = match fresh {
+            // r = rhs − A u is already in r from the last residual check.
+            Some(scale) => (
+                chunked_max(r.len(), |c| r[c].iter().fold(0.0f64, |m, v| m.max(v.abs()))),
+                scale,
+            ),
+            None => {
+                let [all, _, scale] = self.residual_pass(u, r, &mut partials);
+                (all, scale)
+            }
+        };
+        let target = (control.relative_tolerance * scale).max(control.absolute_tolerance);
         let a_p = &self.a_p;
-        let mut partials = std::mem::take(&mut self.partials);
-        let mut res = maxabs(r);
         let mut it = 0;
         let mut ok = res <= target;
         if !ok && res.is_finite() {
@@ -1575,17 +1557,6 @@ impl FaceSet {
         self.work = w;
     }
 
-    /// r = rhs − A u.
-    fn residual_vector(&self, u: &[f64], r: &mut [f64]) {
-        self.apply(u, r);
-        let rhs = &self.rhs;
-        for_chunks_mut(r, |o, rc| {
-            for (ri, bi) in rc.iter_mut().zip(&rhs[o..]) {
-                *ri = bi - *ri;
-            }
-        });
-    }
-
     /// (max |r|, scale) of the momentum residual at `u`.
     ///
     /// Leaves rhs − A u in `work[0]` and the scale in `fresh_scale`, which
@@ -1594,33 +1565,38 @@ impl FaceSet {
     fn residual(&mut self, u: &[f64]) -> (f64, f64) {
         let mut w = std::mem::take(&mut self.work);
         let mut partials = std::mem::take(&mut self.partials);
-        // One pass: r = rhs − A u row by row, with the two maxima of
-        // `residual_vector` + max |r| + `momentum_scale` (the same bits).
-        let this = &*self;
-        let [num, scale] = reduce_chunks_mut(
-            [&mut w[0]],
-            &mut partials,
-            [Reduce::Max, Reduce::Max],
-            |o, [rc]| {
-                let (mut m, mut den) = (0.0f64, 0.0f64);
-                for (t, ri) in rc.iter_mut().enumerate() {
-                    let idx = o + t;
-                    *ri = this.rhs[idx] - this.row_times(u, idx);
-                    if this.kind[idx] != NodeKind::Fixed {
-                        m = m.max(ri.abs());
-                        den = den.max(
-                            this.base_rhs[idx].abs()
-                                + (this.c[idx] * this.grad[idx]).abs()
-                                + (this.a_p[idx] * u[idx]).abs(),
-                        );
-                    }
-                }
-                [m, den]
-            },
-        );
+        let [_, num, scale] = self.residual_pass(u, &mut w[0], &mut partials);
         self.partials = partials;
         self.work = w;
         self.fresh_scale = Some(scale);
         (num, scale)
+    }
+
+    /// r = rhs − A u in one pass, with max |r| over every node, max |r|
+    /// over the unknown nodes, and the scale of the momentum terms, max over
+    /// the unknown nodes of |b| + |c ∇p| + a_P |u| (N).
+    fn residual_pass(&self, u: &[f64], r: &mut [f64], partials: &mut Vec<f64>) -> [f64; 3] {
+        reduce_chunks_mut(
+            [r],
+            partials,
+            [Reduce::Max, Reduce::Max, Reduce::Max],
+            |o, [rc]| {
+                let (mut all, mut m, mut den) = (0.0f64, 0.0f64, 0.0f64);
+                for (t, ri) in rc.iter_mut().enumerate() {
+                    let idx = o + t;
+                    *ri = self.rhs[idx] - self.row_times(u, idx);
+                    all = all.max(ri.abs());
+                    if self.kind[idx] != NodeKind::Fixed {
+                        m = m.max(ri.abs());
+                        den = den.max(
+                            self.base_rhs[idx].abs()
+                                + (self.c[idx] * self.grad[idx]).abs()
+                                + (self.a_p[idx] * u[idx]).abs(),
+                        );
+                    }
+                }
+                [all, m, den]
+            },
+        )
     }
 }

@@ -88,30 +88,11 @@ impl Stencil {
     /// `y = A x`. Branch-free inner loops; planes run in parallel on large
     /// operators (each cell is computed the same way whatever the split).
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let n = self.len();
         assert!(
-            x.len() == n && y.len() == n,
+            x.len() == self.len() && y.len() == self.len(),
             "stencil apply: length mismatch"
         );
-        if n == 0 {
-            return;
-        }
-        let [nx, ny, _] = self.dims;
-        let sz = nx * ny;
-        let plane = |k: usize, yp: &mut [f64]| {
-            for (j, yr) in yp.chunks_exact_mut(nx).enumerate() {
-                self.apply_row(x, yr, j, k);
-            }
-        };
-        if n >= PAR_MIN {
-            y.par_chunks_mut(sz)
-                .enumerate()
-                .for_each(|(k, yp)| plane(k, yp));
-        } else {
-            for (k, yp) in y.chunks_mut(sz).enumerate() {
-                plane(k, yp);
-            }
-        }
+        self.for_rows(y, |yr, j, k| self.apply_row(x, yr, j, k));
     }
 
     /// `r = b − A x`, row by row (each row's `A x` then `b −` it while the
@@ -123,27 +104,34 @@ impl Stencil {
             x.len() == n && b.len() == n && r.len() == n,
             "stencil residual: length mismatch"
         );
-        if n == 0 {
+        let [nx, ny, _] = self.dims;
+        self.for_rows(r, |rr, j, k| {
+            self.apply_row(x, rr, j, k);
+            for (ri, bi) in rr.iter_mut().zip(&b[nx * (j + ny * k)..]) {
+                *ri = bi - *ri;
+            }
+        });
+    }
+
+    /// `row(y_row, j, k)` on every x row of a cell vector `y`, the planes in
+    /// parallel on large operators.
+    fn for_rows(&self, y: &mut [f64], row: impl Fn(&mut [f64], usize, usize) + Sync) {
+        if y.is_empty() {
             return;
         }
         let [nx, ny, _] = self.dims;
-        let sz = nx * ny;
-        let plane = |k: usize, rp: &mut [f64]| {
-            for (j, rr) in rp.chunks_exact_mut(nx).enumerate() {
-                self.apply_row(x, rr, j, k);
-                let br = &b[k * sz + j * nx..][..nx];
-                for (ri, bi) in rr.iter_mut().zip(br) {
-                    *ri = bi - *ri;
-                }
+        let plane = |k: usize, yp: &mut [f64]| {
+            for (j, yr) in yp.chunks_exact_mut(nx).enumerate() {
+                row(yr, j, k);
             }
         };
-        if n >= PAR_MIN {
-            r.par_chunks_mut(sz)
+        if y.len() >= PAR_MIN {
+            y.par_chunks_mut(nx * ny)
                 .enumerate()
-                .for_each(|(k, rp)| plane(k, rp));
+                .for_each(|(k, yp)| plane(k, yp));
         } else {
-            for (k, rp) in r.chunks_mut(sz).enumerate() {
-                plane(k, rp);
+            for (k, yp) in y.chunks_mut(nx * ny).enumerate() {
+                plane(k, yp);
             }
         }
     }

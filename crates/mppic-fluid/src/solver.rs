@@ -1050,11 +1050,11 @@ fn each_component<R: Send>(
         velocity.y.as_mut_slice(),
         velocity.z.as_mut_slice(),
     );
-    let ((r_x, r_y), r_z) = rayon::join(
-        || rayon::join(|| work(set_x, u_x), || work(set_y, u_y)),
+    join3(
+        || work(set_x, u_x),
+        || work(set_y, u_y),
         || work(set_z, u_z),
-    );
-    [r_x, r_y, r_z]
+    )
 }
 
 /// Runs `work` on the three face sets at once on rayon's threads, with
@@ -1065,10 +1065,16 @@ fn each_set<R: Send>(
     work: impl Fn(usize, &mut FaceSet) -> R + Sync,
 ) -> [R; 3] {
     let [set_x, set_y, set_z] = sets;
-    let ((r_x, r_y), r_z) = rayon::join(
-        || rayon::join(|| work(0, set_x), || work(1, set_y)),
-        || work(2, set_z),
-    );
+    join3(|| work(0, set_x), || work(1, set_y), || work(2, set_z))
+}
+
+/// Three closures at once on rayon's threads, their results in order.
+fn join3<R: Send>(
+    x: impl FnOnce() -> R + Send,
+    y: impl FnOnce() -> R + Send,
+    z: impl FnOnce() -> R + Send,
+) -> [R; 3] {
+    let ((r_x, r_y), r_z) = rayon::join(|| rayon::join(x, y), z);
     [r_x, r_y, r_z]
 }
 

@@ -13,6 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{non_negative, positive, ParticleError};
+use crate::simd::{on_best_lanes, Lanes};
 
 /// The exponent of the hindered-settling factor θf^−2.65 in Eq. (30).
 pub const HINDRANCE_EXPONENT: f64 = 2.65;
@@ -154,47 +155,64 @@ impl DragLaw for Snider2001Law {
         self.coefficients(&[*p; DRAG_LANES])[0]
     }
 
-    /// Eight parcels in SIMD lanes (`wide::f64x8`: SSE2 on plain x86_64).
-    /// θf^−2.65 and Re^0.687 are `exp(a ln x)` with `wide`'s `ln` and
-    /// `exp`, which agree with the standard library's to 33 ULP at most
+    /// Eight parcels in SIMD lanes ([`F64x8`]). θf^−2.65 and Re^0.687 are
+    /// `exp(a ln x)` with [`simd_math`]'s `ln` and `exp` (the bits of
+    /// `wide` 1.8.0's on SSE2), which agree with the standard library's to
+    /// 33 ULP at most
     /// (4·10⁻¹⁵ relative) over θf ∈ [0.01, 1] and Re ∈ (0, 1000); at θf = 1
     /// the hindrance is exactly 1, at Re = 0 the correction exactly 0. Each
     /// lane is computed on its own, so a parcel's D does not depend on its
     /// neighbours in the block.
     #[inline]
     fn coefficients(&self, p: &[DragInputs; DRAG_LANES]) -> [f64; DRAG_LANES] {
-        use wide::f64x8;
-        let lanes = |f: fn(&DragInputs) -> f64| f64x8::from(p.map(|q| f(&q)));
-        let density = lanes(|q| q.particle_density);
-        let radius = lanes(|q| q.radius);
-        let fluid_fraction = lanes(|q| q.fluid_fraction);
-        let slip = lanes(|q| q.slip_speed);
-        let s = f64x8::splat;
-        let one = s(1.0);
-        let zero = s(0.0);
-        // Hindrance θf^−2.65, θf clamped as in `hindrance` (NaN → 1).
-        let clamped = fluid_fraction.fast_max(s(MIN_FLUID_FRACTION)).fast_min(one);
-        let h = (s(-HINDRANCE_EXPONENT) * clamped.ln()).exp();
-        let h = fluid_fraction.is_nan().select(one, h);
-        let (rho_f, mu_f) = (s(self.fluid_density), s(self.fluid_viscosity));
-        // Eq. (31).
-        let re = s(2.0) * rho_f * slip * radius / mu_f;
-        let stokes = s(4.5) * mu_f / (density * radius * radius);
-        // Re^0.687 as exp(0.687 ln Re); Re = 0 gives 0, never NaN.
-        let correction = (s(0.687) * re.ln()).exp();
-        let correction = re.simd_gt(zero).select(correction, zero);
-        let below = stokes * h * (one + s(0.15) * correction);
-        // Re < 1000 in every lane is the usual case; otherwise (or for a
-        // NaN Re, as in the scalar branch) Cd = 0.44 θf^−2.65.
-        let stokes_side = re.simd_lt(s(NEWTON_REYNOLDS));
-        let d = if stokes_side.all() {
-            below
-        } else {
-            let above = s(0.44) * h * s(0.375) * (rho_f / density) * slip / radius;
-            stokes_side.select(below, above)
-        };
-        d.to_array()
+        snider_coefficients(self, p)
     }
+}
+
+on_best_lanes! {
+    /// [`Snider2001Law`]'s eight lanes, on AVX-512 where the CPU has it
+    /// (same bits: [`crate::simd`]).
+    fn snider_coefficients(
+        law: &Snider2001Law,
+        p: &[DragInputs; DRAG_LANES],
+    ) -> [f64; DRAG_LANES] => snider_coefficients_in;
+}
+
+#[inline(always)]
+fn snider_coefficients_in<L: Lanes>(
+    law: &Snider2001Law,
+    p: &[DragInputs; DRAG_LANES],
+) -> [f64; DRAG_LANES] {
+    let lanes = |f: fn(&DragInputs) -> f64| L::from_array(p.map(|q| f(&q)));
+    let density = lanes(|q| q.particle_density);
+    let radius = lanes(|q| q.radius);
+    let fluid_fraction = lanes(|q| q.fluid_fraction);
+    let slip = lanes(|q| q.slip_speed);
+    let s = L::splat;
+    let one = s(1.0);
+    let zero = s(0.0);
+    // Hindrance θf^−2.65, θf clamped as in `hindrance` (NaN → 1).
+    let clamped = fluid_fraction.max(s(MIN_FLUID_FRACTION)).min(one);
+    let h = Lanes::exp(s(-HINDRANCE_EXPONENT) * Lanes::ln(clamped));
+    let h = L::select(fluid_fraction.is_nan(), one, h);
+    let (rho_f, mu_f) = (s(law.fluid_density), s(law.fluid_viscosity));
+    // Eq. (31).
+    let re = s(2.0) * rho_f * slip * radius / mu_f;
+    let stokes = s(4.5) * mu_f / (density * radius * radius);
+    // Re^0.687 as exp(0.687 ln Re); Re = 0 gives 0, never NaN.
+    let correction = Lanes::exp(s(0.687) * Lanes::ln(re));
+    let correction = L::select(re.gt(zero), correction, zero);
+    let below = stokes * h * (one + s(0.15) * correction);
+    // Re < 1000 in every lane is the usual case; otherwise (or for a
+    // NaN Re, as in the scalar branch) Cd = 0.44 θf^−2.65.
+    let stokes_side = re.lt(s(NEWTON_REYNOLDS));
+    let d = if L::all(stokes_side) {
+        below
+    } else {
+        let above = s(0.44) * h * s(0.375) * (rho_f / density) * slip / radius;
+        L::select(stokes_side, below, above)
+    };
+    d.to_array()
 }
 
 /// Problem A's truncated drag, Cd = 24/Re θf^−2.65, i.e.
@@ -502,6 +520,30 @@ mod tests {
             let alone = law.coefficient(&block[lane]);
             proptest::prop_assert_eq!(d[lane].to_bits(), alone.to_bits());
             proptest::prop_assert!(d[lane].is_finite() && d[lane] > 0.0);
+        }
+    }
+
+    proptest::proptest! {
+        /// The law's lanes give the same bits on every kind of lanes (plain
+        /// arrays, SSE2, AVX-512 where the CPU has it), on both sides of
+        /// Re = 1000 and for θf outside [0, 1] or NaN.
+        #[test]
+        fn every_kind_of_lanes_gives_the_same_bits(
+            theta_f in proptest::array::uniform8(proptest::prop_oneof![proptest::strategy::Just(f64::NAN), -0.5f64..1.5]),
+            slip in proptest::array::uniform8(proptest::prop_oneof![proptest::strategy::Just(0.0), 0.0f64..1e3]),
+            radius in proptest::array::uniform8(1e-6f64..1e-2),
+        ) {
+            let law = Snider2001Law { fluid_density: AIR.density, fluid_viscosity: AIR.viscosity };
+            let block: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| DragInputs {
+                particle_density: 2500.0,
+                radius: radius[l],
+                fluid_fraction: theta_f[l],
+                slip_speed: slip[l],
+            });
+            let all = crate::simd::on_every_lanes!(snider_coefficients_in(&law, &block));
+            for other in &all[1..] {
+                proptest::prop_assert_eq!(other.map(f64::to_bits), all[0].map(f64::to_bits));
+            }
         }
     }
 }

@@ -123,7 +123,7 @@ pub fn friction_capacity(
 }
 
 /// [`friction_capacity`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 pub(crate) fn friction_capacity_of<T: Real>(
     coefficient: f64,
     load: T,
@@ -150,7 +150,7 @@ pub fn apply_friction(u_tilde: DVec3, capacity: f64) -> DVec3 {
 }
 
 /// [`apply_friction`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 pub(crate) fn apply_friction_of<T: Real>(u_tilde: V3<T>, capacity: T) -> V3<T> {
     let zero = T::splat(0.0);
     let speed = u_tilde.length();

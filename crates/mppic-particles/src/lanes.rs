@@ -2,8 +2,8 @@
 //!
 //! The split velocity update ([`crate::update`]) and friction
 //! ([`crate::friction`]) are written once, generic over [`Real`]: `f64` for
-//! one parcel, `wide::f64x8` for [`DRAG_LANES`](crate::drag::DRAG_LANES)
-//! parcels at once (SSE2 on plain x86_64). Every operation of the trait is
+//! one parcel, [`F64x8`] for [`DRAG_LANES`](crate::drag::DRAG_LANES)
+//! parcels at once. Every operation of the trait is
 //! one IEEE operation per lane, with the same semantics in both types —
 //! [`Real::min`] and [`Real::max`] are x86's `minpd`/`maxpd` (`a < b ? a :
 //! b`, so a NaN in either gives the second operand) — so a lane of a block
@@ -11,10 +11,10 @@
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
+use crate::simd::{F64x8, Lanes, Mask8};
 use glam::DVec3;
-use wide::f64x8;
 
-/// A real number (`f64`) or a block of them in SIMD lanes (`f64x8`), with
+/// A real number (`f64`) or a block of them in SIMD lanes (`F64x8`), with
 /// lane-wise comparisons giving a [`Real::Mask`].
 pub trait Real:
     Copy
@@ -50,7 +50,7 @@ pub trait Real:
     fn max(self, other: Self) -> Self;
     /// `f64::clamp`'s semantics: `low` below it, `high` above it, a NaN
     /// kept.
-    #[inline]
+    #[inline(always)]
     fn clamp(self, low: Self, high: Self) -> Self {
         Self::select(self.lt(low), low, Self::select(self.gt(high), high, self))
     }
@@ -58,35 +58,35 @@ pub trait Real:
 
 impl Real for f64 {
     type Mask = bool;
-    #[inline]
+    #[inline(always)]
     fn splat(value: f64) -> Self {
         value
     }
-    #[inline]
+    #[inline(always)]
     fn lt(self, other: Self) -> bool {
         self < other
     }
-    #[inline]
+    #[inline(always)]
     fn le(self, other: Self) -> bool {
         self <= other
     }
-    #[inline]
+    #[inline(always)]
     fn gt(self, other: Self) -> bool {
         self > other
     }
-    #[inline]
+    #[inline(always)]
     fn ge(self, other: Self) -> bool {
         self >= other
     }
-    #[inline]
+    #[inline(always)]
     fn ne(self, other: Self) -> bool {
         self != other
     }
-    #[inline]
+    #[inline(always)]
     fn is_nan(self) -> bool {
         f64::is_nan(self)
     }
-    #[inline]
+    #[inline(always)]
     fn select(mask: bool, if_true: Self, if_false: Self) -> Self {
         if mask {
             if_true
@@ -94,11 +94,11 @@ impl Real for f64 {
             if_false
         }
     }
-    #[inline]
+    #[inline(always)]
     fn sqrt(self) -> Self {
         f64::sqrt(self)
     }
-    #[inline]
+    #[inline(always)]
     fn min(self, other: Self) -> Self {
         if self < other {
             self
@@ -106,7 +106,7 @@ impl Real for f64 {
             other
         }
     }
-    #[inline]
+    #[inline(always)]
     fn max(self, other: Self) -> Self {
         if self > other {
             self
@@ -116,51 +116,51 @@ impl Real for f64 {
     }
 }
 
-impl Real for f64x8 {
-    type Mask = f64x8;
-    #[inline]
+impl Real for F64x8 {
+    type Mask = Mask8;
+    #[inline(always)]
     fn splat(value: f64) -> Self {
-        f64x8::splat(value)
+        F64x8::splat(value)
     }
-    #[inline]
-    fn lt(self, other: Self) -> Self {
-        self.simd_lt(other)
+    #[inline(always)]
+    fn lt(self, other: Self) -> Mask8 {
+        F64x8::lt(self, other)
     }
-    #[inline]
-    fn le(self, other: Self) -> Self {
-        self.simd_le(other)
+    #[inline(always)]
+    fn le(self, other: Self) -> Mask8 {
+        F64x8::le(self, other)
     }
-    #[inline]
-    fn gt(self, other: Self) -> Self {
-        self.simd_gt(other)
+    #[inline(always)]
+    fn gt(self, other: Self) -> Mask8 {
+        F64x8::gt(self, other)
     }
-    #[inline]
-    fn ge(self, other: Self) -> Self {
-        self.simd_ge(other)
+    #[inline(always)]
+    fn ge(self, other: Self) -> Mask8 {
+        F64x8::ge(self, other)
     }
-    #[inline]
-    fn ne(self, other: Self) -> Self {
-        self.simd_ne(other)
+    #[inline(always)]
+    fn ne(self, other: Self) -> Mask8 {
+        F64x8::ne(self, other)
     }
-    #[inline]
-    fn is_nan(self) -> Self {
-        f64x8::is_nan(self)
+    #[inline(always)]
+    fn is_nan(self) -> Mask8 {
+        F64x8::is_nan(self)
     }
-    #[inline]
-    fn select(mask: Self, if_true: Self, if_false: Self) -> Self {
+    #[inline(always)]
+    fn select(mask: Mask8, if_true: Self, if_false: Self) -> Self {
         mask.select(if_true, if_false)
     }
-    #[inline]
+    #[inline(always)]
     fn sqrt(self) -> Self {
-        f64x8::sqrt(self)
+        F64x8::sqrt(self)
     }
-    #[inline]
+    #[inline(always)]
     fn min(self, other: Self) -> Self {
-        self.fast_min(other)
+        F64x8::min(self, other)
     }
-    #[inline]
+    #[inline(always)]
     fn max(self, other: Self) -> Self {
-        self.fast_max(other)
+        F64x8::max(self, other)
     }
 }
 
@@ -178,47 +178,47 @@ pub struct V3<T> {
 
 impl<T: Real> V3<T> {
     /// (x, y, z).
-    #[inline]
+    #[inline(always)]
     pub fn new(x: T, y: T, z: T) -> Self {
         Self { x, y, z }
     }
     /// `value` in every component and lane.
-    #[inline]
+    #[inline(always)]
     pub fn splat(value: DVec3) -> Self {
         Self::new(T::splat(value.x), T::splat(value.y), T::splat(value.z))
     }
     /// The zero vector.
-    #[inline]
+    #[inline(always)]
     pub fn zero() -> Self {
         Self::splat(DVec3::ZERO)
     }
     /// Each component times `s`.
-    #[inline]
+    #[inline(always)]
     pub fn scale(self, s: T) -> Self {
         Self::new(self.x * s, self.y * s, self.z * s)
     }
     /// x·x' + y·y' + z·z', added left to right (as `DVec3::dot`).
-    #[inline]
+    #[inline(always)]
     pub fn dot(self, other: Self) -> T {
         self.x * other.x + self.y * other.y + self.z * other.z
     }
     /// The length √(v·v) (as `DVec3::length`).
-    #[inline]
+    #[inline(always)]
     pub fn length(self) -> T {
         self.dot(self).sqrt()
     }
     /// `f` applied to each component.
-    #[inline]
+    #[inline(always)]
     pub fn map(self, f: impl Fn(T) -> T) -> Self {
         Self::new(f(self.x), f(self.y), f(self.z))
     }
     /// `f` applied to each component pair.
-    #[inline]
+    #[inline(always)]
     pub fn zip(self, other: Self, f: impl Fn(T, T) -> T) -> Self {
         Self::new(f(self.x, other.x), f(self.y, other.y), f(self.z, other.z))
     }
     /// `f` applied to each component triple.
-    #[inline]
+    #[inline(always)]
     pub fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self {
         Self::new(
             f(self.x, b.x, c.x),
@@ -227,7 +227,7 @@ impl<T: Real> V3<T> {
         )
     }
     /// `if_true` where `mask` holds, `if_false` elsewhere (every component).
-    #[inline]
+    #[inline(always)]
     pub fn select(mask: T::Mask, if_true: Self, if_false: Self) -> Self {
         if_true.zip(if_false, |t, f| T::select(mask, t, f))
     }
@@ -235,7 +235,7 @@ impl<T: Real> V3<T> {
 
 impl<T: Real> Add for V3<T> {
     type Output = Self;
-    #[inline]
+    #[inline(always)]
     fn add(self, o: Self) -> Self {
         self.zip(o, |a, b| a + b)
     }
@@ -243,7 +243,7 @@ impl<T: Real> Add for V3<T> {
 
 impl<T: Real> Sub for V3<T> {
     type Output = Self;
-    #[inline]
+    #[inline(always)]
     fn sub(self, o: Self) -> Self {
         self.zip(o, |a, b| a - b)
     }
@@ -251,44 +251,38 @@ impl<T: Real> Sub for V3<T> {
 
 impl<T: Real> Neg for V3<T> {
     type Output = Self;
-    #[inline]
+    #[inline(always)]
     fn neg(self) -> Self {
         self.map(|a| -a)
     }
 }
 
 impl From<DVec3> for V3<f64> {
-    #[inline]
+    #[inline(always)]
     fn from(v: DVec3) -> Self {
         Self::new(v.x, v.y, v.z)
     }
 }
 
 impl From<V3<f64>> for DVec3 {
-    #[inline]
+    #[inline(always)]
     fn from(v: V3<f64>) -> Self {
         DVec3::new(v.x, v.y, v.z)
     }
 }
 
-/// Eight values, one per lane.
-#[inline]
-pub fn lanes(values: [f64; 8]) -> f64x8 {
-    f64x8::from(values)
-}
-
-impl V3<f64x8> {
+impl<L: Lanes> V3<L> {
     /// Eight vectors, one per lane.
-    #[inline]
+    #[inline(always)]
     pub fn from_lanes(v: &[DVec3; 8]) -> Self {
         Self::new(
-            lanes(v.map(|v| v.x)),
-            lanes(v.map(|v| v.y)),
-            lanes(v.map(|v| v.z)),
+            L::from_array(v.map(|v| v.x)),
+            L::from_array(v.map(|v| v.y)),
+            L::from_array(v.map(|v| v.z)),
         )
     }
     /// The vector of each lane.
-    #[inline]
+    #[inline(always)]
     pub fn to_lanes(self) -> [DVec3; 8] {
         let (x, y, z) = (self.x.to_array(), self.y.to_array(), self.z.to_array());
         std::array::from_fn(|l| DVec3::new(x[l], y[l], z[l]))
@@ -299,37 +293,79 @@ impl V3<f64x8> {
 mod tests {
     use super::*;
 
-    /// The scalar and lane min/max agree on every special value, signed
-    /// zeros and NaN included (bit for bit), and clamp keeps a NaN.
-    #[test]
-    fn scalar_and_lanes_agree_on_special_values() {
-        let special = [
-            0.0,
-            -0.0,
-            1.0,
-            -1.0,
-            f64::NAN,
-            f64::INFINITY,
-            f64::MIN_POSITIVE,
-        ];
-        for &a in &special {
-            let va = f64x8::splat(a);
-            for &b in &special {
-                let vb = f64x8::splat(b);
-                let pairs = [
-                    (Real::min(a, b), Real::min(va, vb)),
-                    (Real::max(a, b), Real::max(va, vb)),
-                    (
-                        Real::clamp(a, b, 2.0),
-                        Real::clamp(va, vb, f64x8::splat(2.0)),
-                    ),
-                ];
-                for (s, v) in pairs {
-                    for lane in v.to_array() {
-                        assert_eq!(s.to_bits(), lane.to_bits(), "{a} {b}");
-                    }
+    const SPECIAL: [f64; 7] = [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        f64::NAN,
+        f64::INFINITY,
+        f64::MIN_POSITIVE,
+    ];
+
+    /// min, max, clamp, the comparisons and select of every pair of special
+    /// values on lanes `L`, as bits (comparisons as a lane's 0 or 1).
+    fn special_pairs<L: Lanes>() -> Vec<u64> {
+        let mut out = Vec::new();
+        for &a in &SPECIAL {
+            let va = L::splat(a);
+            for &b in &SPECIAL {
+                let vb = L::splat(b);
+                for v in [
+                    va.min(vb),
+                    va.max(vb),
+                    va.clamp(vb, L::splat(2.0)),
+                    L::select(va.lt(vb), va, vb),
+                    va + vb,
+                    va * vb,
+                    va / vb,
+                    -va,
+                    va.sqrt(),
+                ] {
+                    out.extend(v.to_array().map(f64::to_bits));
+                }
+                for m in [
+                    va.lt(vb),
+                    va.le(vb),
+                    va.gt(vb),
+                    va.ge(vb),
+                    va.ne(vb),
+                    va.is_nan(),
+                ] {
+                    out.push(u64::from(L::bitmask(m)));
                 }
             }
+        }
+        out
+    }
+
+    /// The scalar and every kind of lanes agree on every special value,
+    /// signed zeros and NaN included (bit for bit), and clamp keeps a NaN.
+    #[test]
+    fn scalar_and_lanes_agree_on_special_values() {
+        let mut scalar = Vec::new();
+        for &a in &SPECIAL {
+            for &b in &SPECIAL {
+                for v in [
+                    Real::min(a, b),
+                    Real::max(a, b),
+                    Real::clamp(a, b, 2.0),
+                    if a < b { a } else { b },
+                    a + b,
+                    a * b,
+                    a / b,
+                    -a,
+                    a.sqrt(),
+                ] {
+                    scalar.extend([v.to_bits(); 8]);
+                }
+                for m in [a < b, a <= b, a > b, a >= b, a != b, a.is_nan()] {
+                    scalar.push(if m { 0xFF } else { 0 });
+                }
+            }
+        }
+        for lanes in crate::simd::on_every_lanes!(special_pairs()) {
+            assert_eq!(lanes, scalar);
         }
         assert!(Real::clamp(f64::NAN, 0.0, 1.0).is_nan());
         assert_eq!(Real::min(f64::NAN, 1.0), 1.0);
@@ -347,6 +383,11 @@ mod tests {
         assert_eq!(DVec3::from(va - vb), a - b);
         assert_eq!(DVec3::from(va.scale(0.3)), a * 0.3);
         let block = [a, b, a, b, b, a, a, b];
-        assert_eq!(V3::from_lanes(&block).to_lanes(), block);
+        assert_eq!(V3::<F64x8>::from_lanes(&block).to_lanes(), block);
+        #[cfg(target_arch = "x86_64")]
+        assert_eq!(
+            V3::<crate::simd_sse2::Sse2>::from_lanes(&block).to_lanes(),
+            block
+        );
     }
 }

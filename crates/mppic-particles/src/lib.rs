@@ -24,7 +24,8 @@
 //!   spreads θp above a ceiling just over close pack to the neighbouring
 //!   cells and displaces the parcels with it (issue 9).
 //! - [`lanes`]: the one arithmetic the update and friction are written in,
-//!   for one parcel (`f64`) or eight in SIMD lanes (`wide::f64x8`).
+//!   for one parcel (`f64`) or eight in SIMD lanes ([`simd::F64x8`], with
+//!   `ln` and `exp` in [`simd_math`]).
 //! - [`walls`]: Eq. (27) traced through the box, reflecting off walls and
 //!   leaving through openings ([`openings`]).
 //! - [`injection`]: feeding parcels through an inlet patch.
@@ -71,6 +72,12 @@ pub mod openings;
 pub mod parcels;
 pub mod placement;
 pub mod relief;
+pub mod simd;
+#[cfg(target_arch = "x86_64")]
+mod simd_avx512;
+pub mod simd_math;
+#[cfg(target_arch = "x86_64")]
+pub mod simd_sse2;
 pub mod stress;
 pub mod update;
 pub mod walls;

@@ -51,8 +51,8 @@ use serde::{Deserialize, Serialize};
 use crate::drag::DRAG_LANES;
 use crate::error::{in_range, ParticleError};
 use crate::friction::{apply_friction_of, friction_capacity_of, Friction};
-use crate::lanes::{lanes, Real, V3};
-use wide::f64x8;
+use crate::lanes::{Real, V3};
+use crate::simd::{on_best_lanes, Lanes};
 
 /// The smallest θp used in Eq. (39)'s denominator, so that a stress gradient
 /// reaching a parcel in a nearly empty cell gives a large but finite δu_τ
@@ -218,7 +218,7 @@ pub struct StressStage {
 
 /// The implicit-drag weights (1/(1 + DΔt), DΔt/(1 + DΔt)), finite for any
 /// finite D ≥ 0 and Δt ≥ 0 (D Δt is capped at 1e300 before the division).
-#[inline]
+#[inline(always)]
 fn implicit_weights<T: Real>(drag: T, dt: T) -> (T, T) {
     let ddt = (drag * dt).clamp(T::splat(0.0), T::splat(1e300));
     let old = T::splat(1.0) / (T::splat(1.0) + ddt);
@@ -252,7 +252,7 @@ pub fn drag_velocity(
 }
 
 /// [`drag_velocity`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 fn drag_velocity_of<T: Real>(
     velocity: V3<T>,
     density: T,
@@ -284,7 +284,7 @@ pub fn stress_velocity_estimate(
 }
 
 /// [`stress_velocity_estimate`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 fn stress_velocity_estimate_of<T: Real>(
     stress_gradient: V3<T>,
     density: T,
@@ -321,7 +321,7 @@ pub fn reference_velocity(
 }
 
 /// [`reference_velocity`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 fn reference_velocity_of<T: Real>(
     mode: MeanVelocity,
     local_mean: V3<T>,
@@ -370,7 +370,7 @@ pub fn limit_stress_velocity(
 }
 
 /// [`limit_stress_velocity`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 fn limit_stress_velocity_of<T: Real>(
     estimate: V3<T>,
     drag_velocity: V3<T>,
@@ -397,7 +397,7 @@ pub fn mean_free_path(factor: f64, radius: f64, volume_fraction: f64) -> f64 {
 }
 
 /// [`mean_free_path`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 fn mean_free_path_of<T: Real>(factor: f64, radius: T, volume_fraction: T) -> T {
     T::splat(factor) * radius / volume_fraction.max(T::splat(MIN_VOLUME_FRACTION))
 }
@@ -435,7 +435,7 @@ pub fn cap_mean_free_path(
 }
 
 /// [`cap_mean_free_path`] for one parcel or a block in lanes.
-#[inline]
+#[inline(always)]
 fn cap_mean_free_path_of<T: Real>(
     velocity: V3<T>,
     reference: V3<T>,
@@ -572,12 +572,24 @@ pub fn split_from_drag_velocity(
     }
 }
 
-/// [`update_velocity_split`] for [`DRAG_LANES`] parcels at once, in SIMD
-/// lanes: each parcel's result is the same bits as its own
-/// [`update_velocity_split`] call, whatever the other lanes hold (a
-/// caller with fewer parcels repeats one).
-#[inline]
-pub fn update_block(
+on_best_lanes! {
+    /// [`update_velocity_split`] for [`DRAG_LANES`] parcels at once, in SIMD
+    /// lanes: each parcel's result is the same bits as its own
+    /// [`update_velocity_split`] call, whatever the other lanes hold (a
+    /// caller with fewer parcels repeats one), on AVX-512 where the CPU has
+    /// it ([`crate::simd`]).
+    pub fn update_block(
+        velocity: &[DVec3; DRAG_LANES],
+        parcels: &[ParcelProperties; DRAG_LANES],
+        drag: &[f64; DRAG_LANES],
+        gathered: &[Gathered; DRAG_LANES],
+        step: &StepConstants,
+        stress: Option<&StressStage>,
+    ) -> [SplitVelocity; DRAG_LANES] => update_block_in;
+}
+
+#[inline(always)]
+fn update_block_in<L: Lanes>(
     velocity: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -585,7 +597,7 @@ pub fn update_block(
     step: &StepConstants,
     stress: Option<&StressStage>,
 ) -> [SplitVelocity; DRAG_LANES] {
-    let block = BlockParcels::of(parcels, drag);
+    let block = BlockParcels::<L>::of(parcels, drag);
     let u_tilde = drag_velocity_of(
         V3::from_lanes(velocity),
         block.density,
@@ -597,10 +609,21 @@ pub fn update_block(
     split_lanes(u_tilde, &block, gathered, step, stress)
 }
 
-/// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in SIMD
-/// lanes, each the same bits as its own call.
-#[inline]
-pub fn split_block(
+on_best_lanes! {
+    /// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in
+    /// SIMD lanes, each the same bits as its own call (as [`update_block`]).
+    pub fn split_block(
+        u_tilde: &[DVec3; DRAG_LANES],
+        parcels: &[ParcelProperties; DRAG_LANES],
+        drag: &[f64; DRAG_LANES],
+        gathered: &[Gathered; DRAG_LANES],
+        step: &StepConstants,
+        stress: Option<&StressStage>,
+    ) -> [SplitVelocity; DRAG_LANES] => split_block_in;
+}
+
+#[inline(always)]
+fn split_block_in<L: Lanes>(
     u_tilde: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -609,7 +632,7 @@ pub fn split_block(
     stress: Option<&StressStage>,
 ) -> [SplitVelocity; DRAG_LANES] {
     split_lanes(
-        V3::from_lanes(u_tilde),
+        V3::<L>::from_lanes(u_tilde),
         &BlockParcels::of(parcels, drag),
         gathered,
         step,
@@ -618,27 +641,27 @@ pub fn split_block(
 }
 
 /// A block's parcel properties and D in lanes, moved in once.
-struct BlockParcels {
-    density: f64x8,
-    radius: f64x8,
-    drag: f64x8,
+struct BlockParcels<L> {
+    density: L,
+    radius: L,
+    drag: L,
 }
 
-impl BlockParcels {
-    #[inline]
+impl<L: Lanes> BlockParcels<L> {
+    #[inline(always)]
     fn of(parcels: &[ParcelProperties; DRAG_LANES], drag: &[f64; DRAG_LANES]) -> Self {
         Self {
-            density: lanes(parcels.map(|p| p.density)),
-            radius: lanes(parcels.map(|p| p.radius)),
-            drag: lanes(*drag),
+            density: L::from_array(parcels.map(|p| p.density)),
+            radius: L::from_array(parcels.map(|p| p.radius)),
+            drag: L::from_array(*drag),
         }
     }
 }
 
-#[inline]
-fn split_lanes(
-    u_tilde: V3<f64x8>,
-    block: &BlockParcels,
+#[inline(always)]
+fn split_lanes<L: Lanes>(
+    u_tilde: V3<L>,
+    block: &BlockParcels<L>,
     gathered: &[Gathered; DRAG_LANES],
     step: &StepConstants,
     stress: Option<&StressStage>,
@@ -658,12 +681,12 @@ fn split_lanes(
         _ => V3::from_lanes(&gathered.map(|g| g.mean_velocity)),
     };
     let contact_load = match stage.friction {
-        Some(_) => lanes(gathered.map(|g| g.contact_load)),
-        None => f64x8::ZERO,
+        Some(_) => L::from_array(gathered.map(|g| g.contact_load)),
+        None => L::splat(0.0),
     };
     let inputs = StressInputs {
         stress_gradient: V3::from_lanes(&gathered.map(|g| g.stress_gradient)),
-        volume_fraction: lanes(gathered.map(|g| g.volume_fraction)),
+        volume_fraction: L::from_array(gathered.map(|g| g.volume_fraction)),
         mean_velocity,
         contact_load,
     };
@@ -704,7 +727,7 @@ struct SplitOf<T> {
 
 /// Eqs. (39)–(43) on ũp: the one implementation behind
 /// [`split_from_drag_velocity`] and [`split_block`].
-#[inline]
+#[inline(always)]
 fn split_of<T: Real>(
     u_tilde: V3<T>,
     density: T,
@@ -1044,5 +1067,79 @@ mod tests {
         let u_tilde = drag_velocity(u0, 2500.0, 10.0, DVec3::ZERO, DVec3::ZERO, &STEP);
         assert_eq!(local, u_tilde);
         assert_eq!(aware.z, 0.0);
+    }
+
+    /// A value in (−r, r), or often one where branches meet: ±0, or ±1 (so
+    /// that equal values meet in a min or max).
+    fn edgy(rng: &mut rand_chacha::ChaCha8Rng, r: f64) -> f64 {
+        use rand::Rng;
+        match rng.random_range(0..7) {
+            0 => 0.0,
+            1 => -0.0,
+            2 => 1.0,
+            3 => -1.0,
+            _ => rng.random_range(-r..r),
+        }
+    }
+
+    proptest::proptest! {
+        /// The block update and split give the same bits on every kind of
+        /// lanes (plain arrays, SSE2, AVX-512 where the CPU has it), with
+        /// every stage option and at the values where branches meet.
+        #[test]
+        fn every_kind_of_lanes_gives_the_same_bits(seed in proptest::prelude::any::<u64>()) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let rng = &mut rng;
+            let v3 = |rng: &mut rand_chacha::ChaCha8Rng, r: f64| {
+                DVec3::new(edgy(rng, r), edgy(rng, r), edgy(rng, r))
+            };
+            let either = |rng: &mut rand_chacha::ChaCha8Rng, edge: f64, lo: f64, hi: f64| {
+                if rng.random_bool(0.3) { edge } else { rng.random_range(lo..hi) }
+            };
+            let velocity: [DVec3; DRAG_LANES] = std::array::from_fn(|_| v3(rng, 10.0));
+            let gathered: [Gathered; DRAG_LANES] = std::array::from_fn(|_| Gathered {
+                fluid_velocity: v3(rng, 10.0),
+                pressure_gradient: v3(rng, 1e4),
+                stress_gradient: v3(rng, 1e6),
+                volume_fraction: either(rng, 0.6, 0.0, 0.7),
+                mean_velocity: v3(rng, 10.0),
+                contact_load: either(rng, 0.0, -10.0, 1e3),
+            });
+            let parcels: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|_| ParcelProperties {
+                density: rng.random_range(1.0..2e4),
+                radius: rng.random_range(1e-6..1e-3),
+            });
+            let drag: [f64; DRAG_LANES] = std::array::from_fn(|_| either(rng, 0.0, 0.0, 1e6));
+            let restitution = either(rng, 0.0, 0.0, 1.0);
+            let step = StepConstants { dt: 2e-3, gravity: v3(rng, 20.0) };
+            for mode in [MeanVelocity::Zero, MeanVelocity::LocalMean, MeanVelocity::GravityAware] {
+                for (mfp, friction) in [(false, false), (true, false), (false, true), (true, true)] {
+                    let mut stage = stage(mode, restitution);
+                    stage.limiter.mean_free_path = mfp.then(MeanFreePath::default);
+                    stage.friction = friction.then_some(Friction { coefficient: 0.5, onset: 0.0, min_load_share: 0.0 });
+                    for stress in [None, Some(&stage)] {
+                        let args = (&velocity, &parcels, &drag, &gathered, &step, stress);
+                        let full = crate::simd::on_every_lanes!(update_block_in(
+                            args.0, args.1, args.2, args.3, args.4, args.5
+                        ));
+                        let tilde = full[0].map(|s| s.drag_velocity);
+                        let split = crate::simd::on_every_lanes!(split_block_in(
+                            &tilde, args.1, args.2, args.3, args.4, args.5
+                        ));
+                        let bits = |s: &[SplitVelocity; DRAG_LANES]| s.map(|s| {
+                            [s.drag_velocity, s.velocity, s.contact, s.friction]
+                                .map(|v| v.to_array().map(f64::to_bits))
+                        });
+                        for f in &full[1..] {
+                            proptest::prop_assert_eq!(bits(f), bits(&full[0]));
+                        }
+                        for s in &split[1..] {
+                            proptest::prop_assert_eq!(bits(s), bits(&split[0]));
+                        }
+                    }
+                }
+            }
+        }
     }
 }

@@ -17,7 +17,6 @@
 use glam::DVec3;
 use mppic_grid::{BoundaryLayout, Grid, PatchId, Side};
 use serde::{Deserialize, Serialize};
-use wide::f64x8;
 
 use crate::drag::DRAG_LANES;
 use crate::error::{in_range, ParticleError};
@@ -25,6 +24,7 @@ use crate::lanes::{Real, V3};
 use crate::ledger::MassLedger;
 use crate::openings::exit_patch;
 use crate::parcels::{Parcels, Species};
+use crate::simd::{on_best_lanes, Lanes};
 
 /// Crossings traced exactly in one move before the closed-form fold.
 pub const MAX_CROSSINGS: usize = 32;
@@ -144,15 +144,28 @@ pub fn move_parcel(
     )
 }
 
-/// [`move_parcel`] for up to [`DRAG_LANES`] parcels, in place: `position`
-/// moves by Δt·`velocity`, `velocity` becomes the velocity after the walls
-/// and `outcome` says where each parcel ended. The start of the move runs
-/// in SIMD lanes; the parcels whose step ends on or past a boundary go on
-/// from their lane's start through [`move_parcel`]'s crossings. Each
-/// parcel's result is the same bits as its own [`move_parcel`] call. The three slices have one length, 1 to
-/// [`DRAG_LANES`].
-#[inline]
-pub fn move_block(
+on_best_lanes! {
+    /// [`move_parcel`] for up to [`DRAG_LANES`] parcels, in place:
+    /// `position` moves by Δt·`velocity`, `velocity` becomes the velocity
+    /// after the walls and `outcome` says where each parcel ended. The start
+    /// of the move runs in SIMD lanes (on AVX-512 where the CPU has it,
+    /// [`crate::simd`]); the parcels whose step ends on or past a boundary go
+    /// on from their lane's start through [`move_parcel`]'s crossings. Each
+    /// parcel's result is the same bits as its own [`move_parcel`] call. The
+    /// three slices have one length, 1 to [`DRAG_LANES`].
+    pub fn move_block(
+        grid: &Grid,
+        layout: &BoundaryLayout,
+        reflection: &WallReflection,
+        position: &mut [DVec3],
+        velocity: &mut [DVec3],
+        outcome: &mut [MoveOutcome],
+        dt: f64,
+    ) -> () => move_block_in;
+}
+
+#[inline(always)]
+fn move_block_in<L: Lanes>(
     grid: &Grid,
     layout: &BoundaryLayout,
     reflection: &WallReflection,
@@ -172,17 +185,16 @@ pub fn move_block(
     let lane =
         |values: &[DVec3]| -> [DVec3; DRAG_LANES] { std::array::from_fn(|l| values[l.min(n - 1)]) };
     let start = start_move(
-        V3::<f64x8>::from_lanes(&lane(position)),
+        V3::<L>::from_lanes(&lane(position)),
         V3::from_lanes(&lane(velocity)),
         lo,
         hi,
         dt,
     );
-    let inside = start.inside.to_bitmask();
+    let inside = L::bitmask(start.inside);
     let end = start.end.to_lanes();
-    let lane_of = |v: &V3<f64x8>, k: usize| {
-        DVec3::new(v.x.to_array()[k], v.y.to_array()[k], v.z.to_array()[k])
-    };
+    let lane_of =
+        |v: &V3<L>, k: usize| DVec3::new(v.x.to_array()[k], v.y.to_array()[k], v.z.to_array()[k]);
     for k in 0..n {
         if inside & (1 << k) != 0 {
             position[k] = end[k];
@@ -212,7 +224,7 @@ struct MoveStart<T: Real> {
     inside: T::Mask,
 }
 
-#[inline]
+#[inline(always)]
 fn start_move<T: Real>(
     position: V3<T>,
     velocity: V3<T>,
@@ -441,5 +453,62 @@ mod tests {
             1.0,
         );
         assert!(grid.contains(x) && v.is_finite());
+    }
+
+    /// `move_block_in` on lanes `L`, on copies of the block's first `n`.
+    fn moved<L: Lanes>(
+        grid: &Grid,
+        layout: &BoundaryLayout,
+        position: [DVec3; DRAG_LANES],
+        velocity: [DVec3; DRAG_LANES],
+        n: usize,
+        dt: f64,
+    ) -> [[u64; 7]; DRAG_LANES] {
+        let (mut x, mut v) = (position, velocity);
+        let mut out = [MoveOutcome::Inside; DRAG_LANES];
+        let r = WallReflection {
+            normal_restitution: 0.5,
+            tangential_retention: 0.9,
+        };
+        move_block_in::<L>(
+            grid,
+            layout,
+            &r,
+            &mut x[..n],
+            &mut v[..n],
+            &mut out[..n],
+            dt,
+        );
+        std::array::from_fn(|l| {
+            let (a, b) = (x[l].to_array(), v[l].to_array());
+            let o = matches!(out[l], MoveOutcome::Inside) as u64;
+            [a[0], a[1], a[2], b[0], b[1], b[2]]
+                .map(f64::to_bits)
+                .into_iter()
+                .chain([o])
+                .collect::<Vec<_>>()
+                .try_into()
+                .unwrap()
+        })
+    }
+
+    proptest::proptest! {
+        /// Moves in lanes give the same bits on every kind of lanes (plain
+        /// arrays, SSE2, AVX-512 where the CPU has it), inside the box and
+        /// through its walls, for full and short blocks.
+        #[test]
+        fn every_kind_of_lanes_gives_the_same_bits(
+            at in proptest::array::uniform8((0.0f64..=1.0, 0.0f64..=1.0, 0.0f64..=1.0)),
+            speed in proptest::array::uniform8((-30.0f64..30.0, -30.0f64..30.0, -30.0f64..30.0)),
+            n in 1usize..=DRAG_LANES,
+        ) {
+            let (grid, layout) = unit_box();
+            let position = at.map(|(x, y, z)| DVec3::new(x, y, z));
+            let velocity = speed.map(|(x, y, z)| DVec3::new(x, y, z));
+            let all = crate::simd::on_every_lanes!(moved(&grid, &layout, position, velocity, n, 0.01));
+            for other in &all[1..] {
+                proptest::prop_assert_eq!(other, &all[0]);
+            }
+        }
     }
 }

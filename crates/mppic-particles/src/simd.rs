@@ -1,0 +1,475 @@
+//! Blocks of eight `f64` lanes: the [`Lanes`] operations the block code
+//! is written in, and [`F64x8`], a plain array of eight with its comparison
+//! masks ([`Mask8`]), which any CPU runs.
+//!
+//! Each [`F64x8`] operation is a loop of eight IEEE operations that the
+//! compiler turns into the vector instructions of the build (SSE2, two
+//! lanes per instruction, on plain x86_64). On a CPU with AVX-512 the block
+//! functions run instead on `simd_avx512::Avx512`, one instruction for
+//! all eight lanes ([`has_avx512`] decides at run time). Both do one IEEE
+//! operation per lane for each operation of the trait and Rust never fuses
+//! a multiply and an add unless asked, so a lane is the same bits on either
+//! (`ln` and `exp`, [`crate::simd_math`], are written in these operations
+//! and keep that property; tests check it on both).
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+
+use crate::lanes::Real;
+
+/// A block of eight lanes: [`Real`] plus the moves in and out and the few
+/// bit operations `ln` and `exp` need. Every operation acts on each lane on
+/// its own.
+pub trait Lanes: Real {
+    /// The eight values in lanes.
+    fn from_array(values: [f64; LANES]) -> Self;
+    /// The lanes as an array.
+    fn to_array(self) -> [f64; LANES];
+    /// True if `mask` holds in every lane.
+    fn all(mask: Self::Mask) -> bool;
+    /// True if `mask` holds in any lane.
+    fn any(mask: Self::Mask) -> bool;
+    /// Bit `l` set where `mask` holds in lane `l`.
+    fn bitmask(mask: Self::Mask) -> u32;
+    /// Where `mask` does not hold.
+    fn not(mask: Self::Mask) -> Self::Mask;
+    /// Each lane's bits and `bits`.
+    fn and_bits(self, bits: u64) -> Self;
+    /// Each lane's bits or `bits`.
+    fn or_bits(self, bits: u64) -> Self;
+    /// The lanes' bits or `other`'s.
+    fn or(self, other: Self) -> Self;
+    /// Each lane's bits shifted right by 52 (zeros in): the sign and
+    /// exponent of an `f64` as an integer.
+    fn shr52(self) -> Self;
+    /// Each lane's bits shifted left by 52: an integer into the exponent.
+    fn shl52(self) -> Self;
+    /// Where a lane's bits equal `bits`.
+    fn bits_eq(self, bits: u64) -> Self::Mask;
+    /// The natural logarithm of each lane ([`crate::simd_math::ln`]).
+    fn ln(self) -> Self;
+    /// e to the power of each lane ([`crate::simd_math::exp`]).
+    fn exp(self) -> Self;
+}
+
+/// `pub fn name(args) -> R` that runs `generic::<L>(args)` with
+/// `L = simd_avx512::Avx512` inside a function compiled for AVX-512F where
+/// [`has_avx512`] says so, and with `L = `[`Portable`] elsewhere. `generic` must
+/// be `#[inline(always)]`, so that all of it is compiled for the lanes'
+/// instructions.
+macro_rules! on_best_lanes {
+    ($(#[$attr:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty
+        => $generic:ident;) => {
+        $(#[$attr])*
+        #[inline]
+        $vis fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            if $crate::simd::has_avx512() {
+                #[target_feature(enable = "avx512f")]
+                fn on_avx512($($arg: $ty),*) -> $ret {
+                    $generic::<$crate::simd_avx512::Avx512>($($arg),*)
+                }
+                // SAFETY: the CPU has AVX-512F (checked just above).
+                return unsafe { on_avx512($($arg),*) };
+            }
+            $generic::<$crate::simd::Portable>($($arg),*)
+        }
+    };
+}
+pub(crate) use on_best_lanes;
+
+/// `f()` inside a function compiled for AVX-512F: for tests that run the
+/// block code on `simd_avx512::Avx512` beside the other lanes (whether or
+/// not `f` is inlined, each of its AVX-512 operations runs as compiled).
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[cfg(all(test, target_arch = "x86_64"))]
+#[target_feature(enable = "avx512f")]
+pub(crate) unsafe fn on_avx512<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+/// The results of `generic::<L>(args)` for every kind of lanes this CPU
+/// runs: [`F64x8`], SSE2's, and AVX-512's where the CPU has it (tests).
+#[cfg(test)]
+macro_rules! on_every_lanes {
+    ($generic:ident ( $($arg:expr),* $(,)? )) => {{
+        #[allow(unused_mut)]
+        let mut out = vec![$generic::<$crate::simd::F64x8>($($arg),*)];
+        #[cfg(target_arch = "x86_64")]
+        {
+            out.push($generic::<$crate::simd_sse2::Sse2>($($arg),*));
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F (checked just above).
+                out.push(unsafe {
+                    $crate::simd::on_avx512(|| {
+                        $generic::<$crate::simd_avx512::Avx512>($($arg),*)
+                    })
+                });
+            }
+        }
+        out
+    }};
+}
+#[cfg(test)]
+pub(crate) use on_every_lanes;
+
+/// The lanes of a CPU without AVX-512: SSE2's on x86_64, [`F64x8`]
+/// elsewhere.
+#[cfg(target_arch = "x86_64")]
+pub type Portable = crate::simd_sse2::Sse2;
+/// The lanes of a CPU without AVX-512: SSE2's on x86_64, [`F64x8`]
+/// elsewhere.
+#[cfg(not(target_arch = "x86_64"))]
+pub type Portable = F64x8;
+
+/// The environment variable that, set to `portable`, keeps the block
+/// functions on [`F64x8`] even where the CPU has AVX-512 (to compare the
+/// two, or to rule the vector unit out when chasing a problem).
+pub const SIMD_ENV: &str = "MPPIC_SIMD";
+
+/// True if the block functions take `simd_avx512::Avx512` lanes: this CPU
+/// runs AVX-512F and [`SIMD_ENV`] is not `portable`. Decided once per
+/// process (then an atomic load). Always false off x86_64.
+#[inline]
+pub fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static CHOICE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *CHOICE.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx512f")
+                && std::env::var_os(SIMD_ENV).is_none_or(|v| v != "portable")
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Lanes in a block.
+pub const LANES: usize = 8;
+
+/// Eight `f64` lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(64))]
+pub struct F64x8(pub [f64; LANES]);
+
+/// A lane-wise truth value: all 64 bits set where true, none where false
+/// (the bit pattern of x86's packed comparisons).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(C, align(64))]
+pub struct Mask8(pub [u64; LANES]);
+
+/// `f` on each lane.
+#[inline(always)]
+fn each<T: Copy, U: Copy + Default>(a: [T; LANES], f: impl Fn(T) -> U) -> [U; LANES] {
+    let mut out = [U::default(); LANES];
+    for (o, &x) in out.iter_mut().zip(&a) {
+        *o = f(x);
+    }
+    out
+}
+
+/// `f` on each pair of lanes.
+#[inline(always)]
+fn each2<T: Copy, U: Copy + Default>(
+    a: [T; LANES],
+    b: [T; LANES],
+    f: impl Fn(T, T) -> U,
+) -> [U; LANES] {
+    let mut out = [U::default(); LANES];
+    for ((o, &x), &y) in out.iter_mut().zip(&a).zip(&b) {
+        *o = f(x, y);
+    }
+    out
+}
+
+/// All bits where `b` holds.
+#[inline(always)]
+fn bits_of(b: bool) -> u64 {
+    if b {
+        u64::MAX
+    } else {
+        0
+    }
+}
+
+impl F64x8 {
+    /// Every lane zero.
+    pub const ZERO: Self = Self([0.0; LANES]);
+
+    /// `value` in every lane.
+    #[inline(always)]
+    pub fn splat(value: f64) -> Self {
+        Self([value; LANES])
+    }
+    /// The lanes as an array.
+    #[inline(always)]
+    pub fn to_array(self) -> [f64; LANES] {
+        self.0
+    }
+    /// Each lane's bits.
+    #[inline(always)]
+    pub fn to_bits(self) -> [u64; LANES] {
+        each(self.0, f64::to_bits)
+    }
+    /// Lanes from their bits.
+    #[inline(always)]
+    pub fn from_bits(bits: [u64; LANES]) -> Self {
+        Self(each(bits, f64::from_bits))
+    }
+    /// `self < other` (false where either is NaN).
+    #[inline(always)]
+    pub fn lt(self, other: Self) -> Mask8 {
+        Mask8(each2(self.0, other.0, |a, b| bits_of(a < b)))
+    }
+    /// `self <= other`.
+    #[inline(always)]
+    pub fn le(self, other: Self) -> Mask8 {
+        Mask8(each2(self.0, other.0, |a, b| bits_of(a <= b)))
+    }
+    /// `self > other`.
+    #[inline(always)]
+    pub fn gt(self, other: Self) -> Mask8 {
+        Mask8(each2(self.0, other.0, |a, b| bits_of(a > b)))
+    }
+    /// `self >= other`.
+    #[inline(always)]
+    pub fn ge(self, other: Self) -> Mask8 {
+        Mask8(each2(self.0, other.0, |a, b| bits_of(a >= b)))
+    }
+    /// `self != other` (true where either is NaN).
+    #[inline(always)]
+    pub fn ne(self, other: Self) -> Mask8 {
+        Mask8(each2(self.0, other.0, |a, b| bits_of(a != b)))
+    }
+    /// Where a lane is NaN.
+    #[inline(always)]
+    pub fn is_nan(self) -> Mask8 {
+        Mask8(each(self.0, |a| bits_of(a.is_nan())))
+    }
+    /// Where a lane is neither infinite nor NaN (its exponent is not all
+    /// ones).
+    #[inline(always)]
+    pub fn is_finite(self) -> Mask8 {
+        const EXPONENT: u64 = 0x7FF0_0000_0000_0000;
+        Mask8(each(self.to_bits(), |b| bits_of(b & EXPONENT != EXPONENT)))
+    }
+    /// Where a lane's sign bit is set (−0.0 and negative NaNs included).
+    #[inline(always)]
+    pub fn is_sign_negative(self) -> Mask8 {
+        Mask8(each(self.to_bits(), |b| bits_of(b >> 63 != 0)))
+    }
+    /// `self < other ? self : other` in each lane (x86's `minpd`: a NaN in
+    /// either gives `other`).
+    #[inline(always)]
+    pub fn min(self, other: Self) -> Self {
+        Self(each2(self.0, other.0, |a, b| if a < b { a } else { b }))
+    }
+    /// `self > other ? self : other` in each lane (`maxpd`).
+    #[inline(always)]
+    pub fn max(self, other: Self) -> Self {
+        Self(each2(self.0, other.0, |a, b| if a > b { a } else { b }))
+    }
+    /// The correctly rounded square root of each lane.
+    #[inline(always)]
+    pub fn sqrt(self) -> Self {
+        Self(each(self.0, f64::sqrt))
+    }
+}
+
+impl Mask8 {
+    /// `if_true` where the mask holds, `if_false` elsewhere (a bit blend).
+    #[inline(always)]
+    pub fn select(self, if_true: F64x8, if_false: F64x8) -> F64x8 {
+        let (t, f) = (if_true.to_bits(), if_false.to_bits());
+        let mut out = f;
+        for ((o, &t), &m) in out.iter_mut().zip(&t).zip(&self.0) {
+            *o = (t & m) | (*o & !m);
+        }
+        F64x8::from_bits(out)
+    }
+    /// True if every lane holds.
+    #[inline(always)]
+    pub fn all(self) -> bool {
+        self.0.iter().fold(u64::MAX, |a, &m| a & m) != 0
+    }
+    /// True if any lane holds.
+    #[inline(always)]
+    pub fn any(self) -> bool {
+        self.0.iter().fold(0, |a, &m| a | m) != 0
+    }
+    /// Bit `l` set where lane `l` holds.
+    #[inline(always)]
+    pub fn to_bitmask(self) -> u32 {
+        let mut out = 0;
+        for (l, &m) in self.0.iter().enumerate() {
+            out |= ((m >> 63) as u32) << l;
+        }
+        out
+    }
+}
+
+impl Lanes for F64x8 {
+    #[inline(always)]
+    fn from_array(values: [f64; LANES]) -> Self {
+        Self(values)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; LANES] {
+        self.0
+    }
+    #[inline(always)]
+    fn all(mask: Mask8) -> bool {
+        mask.all()
+    }
+    #[inline(always)]
+    fn any(mask: Mask8) -> bool {
+        mask.any()
+    }
+    #[inline(always)]
+    fn bitmask(mask: Mask8) -> u32 {
+        mask.to_bitmask()
+    }
+    #[inline(always)]
+    fn not(mask: Mask8) -> Mask8 {
+        !mask
+    }
+    #[inline(always)]
+    fn and_bits(self, bits: u64) -> Self {
+        Self::from_bits(each(self.to_bits(), |b| b & bits))
+    }
+    #[inline(always)]
+    fn or_bits(self, bits: u64) -> Self {
+        Self::from_bits(each(self.to_bits(), |b| b | bits))
+    }
+    #[inline(always)]
+    fn or(self, other: Self) -> Self {
+        Self::from_bits(each2(self.to_bits(), other.to_bits(), |a, b| a | b))
+    }
+    #[inline(always)]
+    fn shr52(self) -> Self {
+        Self::from_bits(each(self.to_bits(), |b| b >> 52))
+    }
+    #[inline(always)]
+    fn shl52(self) -> Self {
+        Self::from_bits(each(self.to_bits(), |b| b << 52))
+    }
+    #[inline(always)]
+    fn bits_eq(self, bits: u64) -> Mask8 {
+        Mask8(each(self.to_bits(), |b| bits_of(b == bits)))
+    }
+    #[inline(always)]
+    fn ln(self) -> Self {
+        crate::simd_math::ln(self)
+    }
+    #[inline(always)]
+    fn exp(self) -> Self {
+        crate::simd_math::exp(self)
+    }
+}
+
+impl From<[f64; LANES]> for F64x8 {
+    #[inline(always)]
+    fn from(values: [f64; LANES]) -> Self {
+        Self(values)
+    }
+}
+
+macro_rules! lane_op {
+    ($trait:ident, $method:ident, $op:tt) => {
+        impl $trait for F64x8 {
+            type Output = Self;
+            #[inline(always)]
+            fn $method(self, other: Self) -> Self {
+                Self(each2(self.0, other.0, |a, b| a $op b))
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+lane_op!(Div, div, /);
+
+impl Neg for F64x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Self(each(self.0, |a| -a))
+    }
+}
+
+impl BitAnd for Mask8 {
+    type Output = Self;
+    #[inline(always)]
+    fn bitand(self, other: Self) -> Self {
+        Self(each2(self.0, other.0, |a, b| a & b))
+    }
+}
+
+impl BitOr for Mask8 {
+    type Output = Self;
+    #[inline(always)]
+    fn bitor(self, other: Self) -> Self {
+        Self(each2(self.0, other.0, |a, b| a | b))
+    }
+}
+
+impl Not for Mask8 {
+    type Output = Self;
+    #[inline(always)]
+    fn not(self) -> Self {
+        Self(each(self.0, |a| !a))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn comparisons_select_and_bitmask_follow_the_lanes() {
+        let a = F64x8([0.0, -0.0, 1.0, f64::NAN, -2.0, 3.0, f64::INFINITY, 5.0]);
+        let b = F64x8::splat(1.0);
+        let lt = a.lt(b);
+        assert_eq!(lt.to_bitmask(), 0b0001_0011);
+        assert_eq!(a.ge(b).to_bitmask(), 0b1110_0100);
+        assert_eq!(a.ne(b).to_bitmask(), 0b1111_1011);
+        assert_eq!(a.is_nan().to_bitmask(), 0b0000_1000);
+        assert_eq!(a.is_finite().to_bitmask(), 0b1011_0111);
+        assert_eq!(a.is_sign_negative().to_bitmask(), 0b0001_0010);
+        let picked = lt.select(a, F64x8::splat(7.0)).to_array();
+        assert_eq!(picked[0].to_bits(), 0.0f64.to_bits());
+        assert_eq!(picked[1].to_bits(), (-0.0f64).to_bits());
+        assert_eq!(picked[2], 7.0);
+        assert_eq!(picked[4], -2.0);
+        assert!(lt.any() && !lt.all());
+        assert!(b.le(b).all() && !b.lt(b).any());
+        assert_eq!((lt | !lt).to_bitmask(), 0xFF);
+        assert_eq!((lt & !lt).to_bitmask(), 0);
+    }
+
+    #[test]
+    fn arithmetic_is_one_ieee_operation_per_lane() {
+        let a = F64x8([0.1, -2.3, 4.7e-3, 1e300, -1e-300, 3.0, 7.0, -0.0]);
+        let b = F64x8([-1.9, 0.37, 8.1, 1e10, 1e-10, 3.0, 0.0, 2.0]);
+        type Op = fn(f64, f64) -> f64;
+        let ops: [(F64x8, Op); 4] = [
+            (a + b, |x, y| x + y),
+            (a - b, |x, y| x - y),
+            (a * b, |x, y| x * y),
+            (a / b, |x, y| x / y),
+        ];
+        for (lanes, op) in ops {
+            for l in 0..LANES {
+                assert_eq!(lanes.0[l].to_bits(), op(a.0[l], b.0[l]).to_bits());
+            }
+        }
+        for l in 0..LANES {
+            assert_eq!((-a).0[l].to_bits(), (-a.0[l]).to_bits());
+            assert_eq!(a.sqrt().0[l].to_bits(), a.0[l].sqrt().to_bits());
+        }
+    }
+}

@@ -1470,25 +1470,19 @@ pub fn gather_faces_many<const K: usize>(
     st: &mppic_interp::ParcelStencil,
     fields: [&FaceFields; K],
 ) -> [DVec3; K] {
-    let x = gather_many(
-        interp,
-        OperatorSet::Face(Axis::X),
-        st,
-        fields.map(|f| f.x.as_slice()),
-    );
-    let y = gather_many(
-        interp,
-        OperatorSet::Face(Axis::Y),
-        st,
-        fields.map(|f| f.y.as_slice()),
-    );
-    let z = gather_many(
-        interp,
-        OperatorSet::Face(Axis::Z),
-        st,
-        fields.map(|f| f.z.as_slice()),
-    );
-    std::array::from_fn(|k| DVec3::new(x[k], y[k], z[k]))
+    // Plain loops, not `map` (see `gather_many`).
+    let (mut xs, mut ys, mut zs) = ([&[][..]; K], [&[][..]; K], [&[][..]; K]);
+    for (k, f) in fields.iter().enumerate() {
+        (xs[k], ys[k], zs[k]) = (f.x.as_slice(), f.y.as_slice(), f.z.as_slice());
+    }
+    let x = gather_many(interp, OperatorSet::Face(Axis::X), st, xs);
+    let y = gather_many(interp, OperatorSet::Face(Axis::Y), st, ys);
+    let z = gather_many(interp, OperatorSet::Face(Axis::Z), st, zs);
+    let mut out = [DVec3::ZERO; K];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = DVec3::new(x[k], y[k], z[k]);
+    }
+    out
 }
 
 /// The staggered vector field at a parcel: each component from its own face

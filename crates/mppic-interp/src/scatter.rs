@@ -66,8 +66,15 @@ pub fn gather_many<const K: usize>(
     fields: [&[f64]; K],
 ) -> [f64; K] {
     let [sx, sy, sz] = st.axes(set);
+    // Plain loops, not `map`: an array's `map` is not always inlined (into
+    // a caller compiled for other instructions, say), and then each field
+    // is a call.
+    let mut out = [0.0; K];
     if sx.hi != sx.lo + 1 {
-        return fields.map(|f| gather(interp, set, st, f));
+        for (o, f) in out.iter_mut().zip(fields) {
+            *o = gather(interp, set, st, f);
+        }
+        return out;
     }
     let d = interp.dims(set);
     let (nx, nxy) = (d[0], d[0] * d[1]);
@@ -85,18 +92,24 @@ pub fn gather_many<const K: usize>(
         row_start(sy.lo, sz.hi),
         row_start(sy.hi, sz.hi),
     ];
-    fields.map(|field| {
+    for (o, field) in out.iter_mut().zip(fields) {
         let ptr = field.as_ptr();
         // SAFETY: every row's two nodes are at or below `last`, which is
         // inside every field (checked above).
-        unsafe {
+        *o = unsafe {
             wx.trilinear(
-                rows.map(|r| ptr.add(r)),
+                [
+                    ptr.add(rows[0]),
+                    ptr.add(rows[1]),
+                    ptr.add(rows[2]),
+                    ptr.add(rows[3]),
+                ],
                 (sy.w_lo, sy.w_hi),
                 (sz.w_lo, sz.w_hi),
             )
-        }
-    })
+        };
+    }
+    out
 }
 
 /// Visit the 8 nodes of the parcel's support in `set` with their weights

@@ -13,6 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{non_negative, positive, ParticleError};
+use crate::lanes::lanes_of;
 use crate::simd::{on_best_lanes, Lanes};
 
 /// The exponent of the hindered-settling factor θf^−2.65 in Eq. (30).
@@ -155,8 +156,8 @@ impl DragLaw for Snider2001Law {
         self.coefficients(&[*p; DRAG_LANES])[0]
     }
 
-    /// Eight parcels in SIMD lanes ([`F64x8`]). θf^−2.65 and Re^0.687 are
-    /// `exp(a ln x)` with [`simd_math`]'s `ln` and `exp` (the bits of
+    /// Eight parcels in SIMD lanes ([`Lanes`], the best the CPU has). θf^−2.65 and Re^0.687 are
+    /// `exp(a ln x)` with [`crate::simd_math`]'s `ln` and `exp` (the bits of
     /// `wide` 1.8.0's on SSE2), which agree with the standard library's to
     /// 33 ULP at most
     /// (4·10⁻¹⁵ relative) over θf ∈ [0.01, 1] and Re ∈ (0, 1000); at θf = 1
@@ -183,7 +184,7 @@ fn snider_coefficients_in<L: Lanes>(
     law: &Snider2001Law,
     p: &[DragInputs; DRAG_LANES],
 ) -> [f64; DRAG_LANES] {
-    let lanes = |f: fn(&DragInputs) -> f64| L::from_array(p.map(|q| f(&q)));
+    let lanes = |f: fn(&DragInputs) -> f64| lanes_of::<L>(|l| f(&p[l]));
     let density = lanes(|q| q.particle_density);
     let radius = lanes(|q| q.radius);
     let fluid_fraction = lanes(|q| q.fluid_fraction);

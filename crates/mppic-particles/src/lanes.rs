@@ -271,21 +271,42 @@ impl From<V3<f64>> for DVec3 {
     }
 }
 
+/// Lane `l` from `f(l)`, by a plain loop (an array's `map` is not always
+/// inlined, and then copies whole blocks).
+#[inline(always)]
+pub fn lanes_of<L: Lanes>(f: impl Fn(usize) -> f64) -> L {
+    let mut v = [0.0; 8];
+    for (l, v) in v.iter_mut().enumerate() {
+        *v = f(l);
+    }
+    L::from_array(v)
+}
+
 impl<L: Lanes> V3<L> {
+    /// Lane `l` from `f(l)` (as [`lanes_of`]).
+    #[inline(always)]
+    pub fn lanes_of(f: impl Fn(usize) -> DVec3) -> Self {
+        let (mut x, mut y, mut z) = ([0.0; 8], [0.0; 8], [0.0; 8]);
+        for l in 0..8 {
+            let v = f(l);
+            (x[l], y[l], z[l]) = (v.x, v.y, v.z);
+        }
+        Self::new(L::from_array(x), L::from_array(y), L::from_array(z))
+    }
     /// Eight vectors, one per lane.
     #[inline(always)]
     pub fn from_lanes(v: &[DVec3; 8]) -> Self {
-        Self::new(
-            L::from_array(v.map(|v| v.x)),
-            L::from_array(v.map(|v| v.y)),
-            L::from_array(v.map(|v| v.z)),
-        )
+        Self::lanes_of(|l| v[l])
     }
     /// The vector of each lane.
     #[inline(always)]
     pub fn to_lanes(self) -> [DVec3; 8] {
         let (x, y, z) = (self.x.to_array(), self.y.to_array(), self.z.to_array());
-        std::array::from_fn(|l| DVec3::new(x[l], y[l], z[l]))
+        let mut out = [DVec3::ZERO; 8];
+        for (l, v) in out.iter_mut().enumerate() {
+            *v = DVec3::new(x[l], y[l], z[l]);
+        }
+        out
     }
 }
 

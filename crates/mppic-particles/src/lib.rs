@@ -74,6 +74,8 @@ pub mod placement;
 pub mod relief;
 pub mod simd;
 #[cfg(target_arch = "x86_64")]
+mod simd_avx2;
+#[cfg(target_arch = "x86_64")]
 mod simd_avx512;
 pub mod simd_math;
 #[cfg(target_arch = "x86_64")]

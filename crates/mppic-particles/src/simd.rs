@@ -1,16 +1,22 @@
 //! Blocks of eight `f64` lanes: the [`Lanes`] operations the block code
-//! is written in, and [`F64x8`], a plain array of eight with its comparison
-//! masks ([`Mask8`]), which any CPU runs.
+//! is written in, [`F64x8`] (a plain array of eight, with its comparison
+//! masks [`Mask8`]) which any CPU runs, and the choice of lanes at run time.
 //!
-//! Each [`F64x8`] operation is a loop of eight IEEE operations that the
-//! compiler turns into the vector instructions of the build (SSE2, two
-//! lanes per instruction, on plain x86_64). On a CPU with AVX-512 the block
-//! functions run instead on `simd_avx512::Avx512`, one instruction for
-//! all eight lanes ([`has_avx512`] decides at run time). Both do one IEEE
-//! operation per lane for each operation of the trait and Rust never fuses
-//! a multiply and an add unless asked, so a lane is the same bits on either
-//! (`ln` and `exp`, [`crate::simd_math`], are written in these operations
-//! and keep that property; tests check it on both).
+//! On x86_64 there are three more: SSE2 ([`Portable`], which every x86_64
+//! CPU has), and AVX2 and AVX-512, which `on_best_lanes!` uses inside
+//! functions compiled for them where [`lane_kind`] says the CPU has them.
+//! Each does one IEEE operation per lane for each operation of the trait,
+//! and Rust never fuses a multiply and an add unless asked, so a lane is
+//! the same bits on all of them (`ln` and `exp`, [`crate::simd_math`], are
+//! written in these operations and keep that property; tests check every
+//! kind against the others and against `wide` 1.8.0, which the project
+//! used before).
+//!
+//! Wider lanes pay only where a block does much arithmetic per value it
+//! moves in and out: the drag law (two `ln` and two `exp` per parcel) runs
+//! on the best lanes the CPU has; the split update and the move, whose
+//! arithmetic is short beside moving eight vectors into lanes and back,
+//! stay on [`Portable`] (`docs/performance.md`, session 14).
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
@@ -51,11 +57,10 @@ pub trait Lanes: Real {
     fn exp(self) -> Self;
 }
 
-/// `pub fn name(args) -> R` that runs `generic::<L>(args)` with
-/// `L = simd_avx512::Avx512` inside a function compiled for AVX-512F where
-/// [`has_avx512`] says so, and with `L = `[`Portable`] elsewhere. `generic` must
-/// be `#[inline(always)]`, so that all of it is compiled for the lanes'
-/// instructions.
+/// `pub fn name(args) -> R` that runs `generic::<L>(args)` with the lanes
+/// [`lane_kind`] picks, inside a function compiled for their instructions.
+/// `generic` must be `#[inline(always)]`, so that all of it is compiled for
+/// those instructions.
 macro_rules! on_best_lanes {
     ($(#[$attr:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty
         => $generic:ident;) => {
@@ -63,13 +68,24 @@ macro_rules! on_best_lanes {
         #[inline]
         $vis fn $name($($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
-            if $crate::simd::has_avx512() {
-                #[target_feature(enable = "avx512f")]
-                fn on_avx512($($arg: $ty),*) -> $ret {
-                    $generic::<$crate::simd_avx512::Avx512>($($arg),*)
+            match $crate::simd::lane_kind() {
+                $crate::simd::LaneKind::Avx512 => {
+                    #[target_feature(enable = "avx512f")]
+                    fn on_avx512($($arg: $ty),*) -> $ret {
+                        $generic::<$crate::simd_avx512::Avx512>($($arg),*)
+                    }
+                    // SAFETY: the CPU has AVX-512F (`lane_kind`).
+                    return unsafe { on_avx512($($arg),*) };
                 }
-                // SAFETY: the CPU has AVX-512F (checked just above).
-                return unsafe { on_avx512($($arg),*) };
+                $crate::simd::LaneKind::Avx2 => {
+                    #[target_feature(enable = "avx2")]
+                    fn on_avx2($($arg: $ty),*) -> $ret {
+                        $generic::<$crate::simd_avx2::Avx2>($($arg),*)
+                    }
+                    // SAFETY: the CPU has AVX2 (`lane_kind`).
+                    return unsafe { on_avx2($($arg),*) };
+                }
+                $crate::simd::LaneKind::Portable => {}
             }
             $generic::<$crate::simd::Portable>($($arg),*)
         }
@@ -89,6 +105,16 @@ pub(crate) unsafe fn on_avx512<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
 
+/// `f()` inside a function compiled for AVX2 (as [`on_avx512`]).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(all(test, target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+pub(crate) unsafe fn on_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
 /// The results of `generic::<L>(args)` for every kind of lanes this CPU
 /// runs: [`F64x8`], SSE2's, and AVX-512's where the CPU has it (tests).
 #[cfg(test)]
@@ -99,6 +125,12 @@ macro_rules! on_every_lanes {
         #[cfg(target_arch = "x86_64")]
         {
             out.push($generic::<$crate::simd_sse2::Sse2>($($arg),*));
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                out.push(unsafe {
+                    $crate::simd::on_avx2(|| $generic::<$crate::simd_avx2::Avx2>($($arg),*))
+                });
+            }
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the CPU has AVX-512F (checked just above).
                 out.push(unsafe {
@@ -123,28 +155,48 @@ pub type Portable = crate::simd_sse2::Sse2;
 #[cfg(not(target_arch = "x86_64"))]
 pub type Portable = F64x8;
 
-/// The environment variable that, set to `portable`, keeps the block
-/// functions on [`F64x8`] even where the CPU has AVX-512 (to compare the
-/// two, or to rule the vector unit out when chasing a problem).
+/// The environment variable that picks the lanes of `on_best_lanes!`'s
+/// functions (the drag law): `portable`, `avx2` or `avx512` ([`lane_kind`];
+/// to compare them, or to rule the vector unit out when chasing a
+/// problem).
 pub const SIMD_ENV: &str = "MPPIC_SIMD";
 
-/// True if the block functions take `simd_avx512::Avx512` lanes: this CPU
-/// runs AVX-512F and [`SIMD_ENV`] is not `portable`. Decided once per
-/// process (then an atomic load). Always false off x86_64.
+/// The lanes the block functions run on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LaneKind {
+    /// [`Portable`]: SSE2 on x86_64, [`F64x8`] elsewhere.
+    Portable,
+    /// AVX2, two 256-bit registers per block.
+    Avx2,
+    /// AVX-512F, one 512-bit register per block.
+    Avx512,
+}
+
+/// The lanes of this process: what [`SIMD_ENV`] names (`portable`, `avx2`
+/// or `avx512`) if the CPU runs it, else the widest the CPU has. Decided
+/// once per process (then an atomic load).
 #[inline]
-pub fn has_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static CHOICE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *CHOICE.get_or_init(|| {
-            std::arch::is_x86_feature_detected!("avx512f")
-                && std::env::var_os(SIMD_ENV).is_none_or(|v| v != "portable")
-        })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+pub fn lane_kind() -> LaneKind {
+    static CHOICE: std::sync::OnceLock<LaneKind> = std::sync::OnceLock::new();
+    *CHOICE.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx2 = std::arch::is_x86_feature_detected!("avx2");
+            let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+            let asked = std::env::var(SIMD_ENV).unwrap_or_default();
+            match asked.as_str() {
+                "portable" => LaneKind::Portable,
+                "avx2" if avx2 => LaneKind::Avx2,
+                _ if avx512 => LaneKind::Avx512,
+                _ if avx2 => LaneKind::Avx2,
+                _ => LaneKind::Portable,
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            LaneKind::Portable
+        }
+    })
 }
 
 /// Lanes in a block.

@@ -7,7 +7,7 @@
 //! their instructions only when inlined into a function compiled with
 //! `#[target_feature(enable = "avx512f")]`; that is the only place this
 //! type may be used: a value of it exists only inside functions that run
-//! after [`has_avx512`](crate::simd::has_avx512) said yes.
+//! after [`lane_kind`](crate::simd::lane_kind) chose them.
 
 use std::arch::x86_64::*;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};

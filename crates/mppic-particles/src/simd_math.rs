@@ -1,4 +1,4 @@
-//! `ln` and `exp` on eight lanes ([`F64x8`]), for the drag law's
+//! `ln` and `exp` on eight lanes ([`Lanes`]), for the drag law's
 //! θf^−2.65 and Re^0.687 (`exp(a ln x)`).
 //!
 //! The algorithms are the classic vector ones (Cephes' rational ln on
@@ -247,6 +247,18 @@ mod tests {
             use crate::simd_sse2::Sse2;
             let v = Sse2::from_array(x);
             out.push([bits(ln(v).to_array()), bits(exp(v).to_array())]);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            fn on_avx2(x: [f64; 8]) -> [[f64; 8]; 2] {
+                use crate::simd_avx2::Avx2;
+                let v = Avx2::from_array(x);
+                [ln(v).to_array(), exp(v).to_array()]
+            }
+            // SAFETY: the CPU has AVX2 (checked above).
+            let [l, e] = unsafe { on_avx2(x) };
+            out.push([bits(l), bits(e)]);
         }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") {

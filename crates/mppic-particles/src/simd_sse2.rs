@@ -4,7 +4,7 @@
 //! Each operation is, pair by pair, the SSE2 instruction doing the IEEE
 //! operation [`F64x8`](crate::simd::F64x8) does lane by lane, so a block
 //! gives the same bits on either (and on AVX-512). The compiler does not
-//! always find these instructions for the plain arrays of [`F64x8`]; here
+//! always find these instructions for the plain arrays of [`F64x8`](crate::simd::F64x8); here
 //! they are spelt out.
 
 use std::arch::x86_64::*;

@@ -51,8 +51,8 @@ use serde::{Deserialize, Serialize};
 use crate::drag::DRAG_LANES;
 use crate::error::{in_range, ParticleError};
 use crate::friction::{apply_friction_of, friction_capacity_of, Friction};
-use crate::lanes::{Real, V3};
-use crate::simd::{on_best_lanes, Lanes};
+use crate::lanes::{lanes_of, Real, V3};
+use crate::simd::{Lanes, Portable};
 
 /// The smallest θp used in Eq. (39)'s denominator, so that a stress gradient
 /// reaching a parcel in a nearly empty cell gives a large but finite δu_τ
@@ -488,7 +488,7 @@ pub fn update_velocity(
 }
 
 /// The two parts of Eq. (37) that [`update_velocity`] adds up.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SplitVelocity {
     /// ũp, Eq. (38): every force but the particle stress (m/s).
     pub drag_velocity: DVec3,
@@ -572,24 +572,28 @@ pub fn split_from_drag_velocity(
     }
 }
 
-on_best_lanes! {
-    /// [`update_velocity_split`] for [`DRAG_LANES`] parcels at once, in SIMD
-    /// lanes: each parcel's result is the same bits as its own
-    /// [`update_velocity_split`] call, whatever the other lanes hold (a
-    /// caller with fewer parcels repeats one), on AVX-512 where the CPU has
-    /// it ([`crate::simd`]).
-    pub fn update_block(
-        velocity: &[DVec3; DRAG_LANES],
-        parcels: &[ParcelProperties; DRAG_LANES],
-        drag: &[f64; DRAG_LANES],
-        gathered: &[Gathered; DRAG_LANES],
-        step: &StepConstants,
-        stress: Option<&StressStage>,
-    ) -> [SplitVelocity; DRAG_LANES] => update_block_in;
+/// [`update_velocity_split`] for [`DRAG_LANES`] parcels at once, in SIMD
+/// lanes: each parcel's result is the same bits as its own
+/// [`update_velocity_split`] call, whatever the other lanes hold (a caller
+/// with fewer parcels repeats one). On the [`Portable`] lanes: the update's
+/// arithmetic is short beside moving a block's vectors into lanes and out,
+/// which costs more in wider registers (in problem C's update pass AVX-512
+/// took 9.4–9.8 ms per step against SSE2's 7.8–8.0, `docs/performance.md`).
+#[inline]
+pub fn update_block(
+    velocity: &[DVec3; DRAG_LANES],
+    parcels: &[ParcelProperties; DRAG_LANES],
+    drag: &[f64; DRAG_LANES],
+    gathered: &[Gathered; DRAG_LANES],
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> [SplitVelocity; DRAG_LANES] {
+    update_block_on::<Portable>(velocity, parcels, drag, gathered, step, stress)
 }
 
+/// [`update_block`] on lanes `L`.
 #[inline(always)]
-fn update_block_in<L: Lanes>(
+pub fn update_block_on<L: Lanes>(
     velocity: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -602,28 +606,31 @@ fn update_block_in<L: Lanes>(
         V3::from_lanes(velocity),
         block.density,
         block.drag,
-        V3::from_lanes(&gathered.map(|g| g.fluid_velocity)),
-        V3::from_lanes(&gathered.map(|g| g.pressure_gradient)),
+        V3::lanes_of(|l| gathered[l].fluid_velocity),
+        V3::lanes_of(|l| gathered[l].pressure_gradient),
         step,
     );
     split_lanes(u_tilde, &block, gathered, step, stress)
 }
 
-on_best_lanes! {
-    /// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in
-    /// SIMD lanes, each the same bits as its own call (as [`update_block`]).
-    pub fn split_block(
-        u_tilde: &[DVec3; DRAG_LANES],
-        parcels: &[ParcelProperties; DRAG_LANES],
-        drag: &[f64; DRAG_LANES],
-        gathered: &[Gathered; DRAG_LANES],
-        step: &StepConstants,
-        stress: Option<&StressStage>,
-    ) -> [SplitVelocity; DRAG_LANES] => split_block_in;
+/// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in SIMD
+/// lanes, each the same bits as its own call (on the [`Portable`] lanes, as
+/// [`update_block`]).
+#[inline]
+pub fn split_block(
+    u_tilde: &[DVec3; DRAG_LANES],
+    parcels: &[ParcelProperties; DRAG_LANES],
+    drag: &[f64; DRAG_LANES],
+    gathered: &[Gathered; DRAG_LANES],
+    step: &StepConstants,
+    stress: Option<&StressStage>,
+) -> [SplitVelocity; DRAG_LANES] {
+    split_block_on::<Portable>(u_tilde, parcels, drag, gathered, step, stress)
 }
 
+/// [`split_block`] on lanes `L`.
 #[inline(always)]
-fn split_block_in<L: Lanes>(
+pub fn split_block_on<L: Lanes>(
     u_tilde: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -651,8 +658,8 @@ impl<L: Lanes> BlockParcels<L> {
     #[inline(always)]
     fn of(parcels: &[ParcelProperties; DRAG_LANES], drag: &[f64; DRAG_LANES]) -> Self {
         Self {
-            density: L::from_array(parcels.map(|p| p.density)),
-            radius: L::from_array(parcels.map(|p| p.radius)),
+            density: lanes_of(|l| parcels[l].density),
+            radius: lanes_of(|l| parcels[l].radius),
             drag: L::from_array(*drag),
         }
     }
@@ -667,26 +674,24 @@ fn split_lanes<L: Lanes>(
     stress: Option<&StressStage>,
 ) -> [SplitVelocity; DRAG_LANES] {
     let Some(stage) = stress else {
-        let u = u_tilde.to_lanes();
-        return std::array::from_fn(|l| SplitVelocity {
-            drag_velocity: u[l],
-            velocity: u[l],
-            contact: DVec3::ZERO,
-            friction: DVec3::ZERO,
-        });
+        let mut out = [SplitVelocity::default(); DRAG_LANES];
+        for (o, u) in out.iter_mut().zip(u_tilde.to_lanes()) {
+            (o.drag_velocity, o.velocity) = (u, u);
+        }
+        return out;
     };
     // Only what the stage reads is moved into lanes.
     let mean_velocity = match stage.limiter.mean_velocity {
         MeanVelocity::Zero => V3::zero(),
-        _ => V3::from_lanes(&gathered.map(|g| g.mean_velocity)),
+        _ => V3::lanes_of(|l| gathered[l].mean_velocity),
     };
     let contact_load = match stage.friction {
-        Some(_) => L::from_array(gathered.map(|g| g.contact_load)),
+        Some(_) => lanes_of(|l| gathered[l].contact_load),
         None => L::splat(0.0),
     };
     let inputs = StressInputs {
-        stress_gradient: V3::from_lanes(&gathered.map(|g| g.stress_gradient)),
-        volume_fraction: L::from_array(gathered.map(|g| g.volume_fraction)),
+        stress_gradient: V3::lanes_of(|l| gathered[l].stress_gradient),
+        volume_fraction: lanes_of(|l| gathered[l].volume_fraction),
         mean_velocity,
         contact_load,
     };
@@ -701,12 +706,16 @@ fn split_lanes<L: Lanes>(
     );
     let (drag_velocity, velocity) = (s.drag_velocity.to_lanes(), s.velocity.to_lanes());
     let (contact, friction) = (s.contact.to_lanes(), s.friction.to_lanes());
-    std::array::from_fn(|l| SplitVelocity {
-        drag_velocity: drag_velocity[l],
-        velocity: velocity[l],
-        contact: contact[l],
-        friction: friction[l],
-    })
+    let mut out = [SplitVelocity::default(); DRAG_LANES];
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = SplitVelocity {
+            drag_velocity: drag_velocity[l],
+            velocity: velocity[l],
+            contact: contact[l],
+            friction: friction[l],
+        };
+    }
+    out
 }
 
 /// What the stress split reads of [`Gathered`], for one parcel or a block.
@@ -1120,11 +1129,11 @@ mod tests {
                     stage.friction = friction.then_some(Friction { coefficient: 0.5, onset: 0.0, min_load_share: 0.0 });
                     for stress in [None, Some(&stage)] {
                         let args = (&velocity, &parcels, &drag, &gathered, &step, stress);
-                        let full = crate::simd::on_every_lanes!(update_block_in(
+                        let full = crate::simd::on_every_lanes!(update_block_on(
                             args.0, args.1, args.2, args.3, args.4, args.5
                         ));
                         let tilde = full[0].map(|s| s.drag_velocity);
-                        let split = crate::simd::on_every_lanes!(split_block_in(
+                        let split = crate::simd::on_every_lanes!(split_block_on(
                             &tilde, args.1, args.2, args.3, args.4, args.5
                         ));
                         let bits = |s: &[SplitVelocity; DRAG_LANES]| s.map(|s| {

@@ -24,7 +24,7 @@ use crate::lanes::{Real, V3};
 use crate::ledger::MassLedger;
 use crate::openings::exit_patch;
 use crate::parcels::{Parcels, Species};
-use crate::simd::{on_best_lanes, Lanes};
+use crate::simd::{Lanes, Portable};
 
 /// Crossings traced exactly in one move before the closed-form fold.
 pub const MAX_CROSSINGS: usize = 32;
@@ -144,28 +144,30 @@ pub fn move_parcel(
     )
 }
 
-on_best_lanes! {
-    /// [`move_parcel`] for up to [`DRAG_LANES`] parcels, in place:
-    /// `position` moves by Δt·`velocity`, `velocity` becomes the velocity
-    /// after the walls and `outcome` says where each parcel ended. The start
-    /// of the move runs in SIMD lanes (on AVX-512 where the CPU has it,
-    /// [`crate::simd`]); the parcels whose step ends on or past a boundary go
-    /// on from their lane's start through [`move_parcel`]'s crossings. Each
-    /// parcel's result is the same bits as its own [`move_parcel`] call. The
-    /// three slices have one length, 1 to [`DRAG_LANES`].
-    pub fn move_block(
-        grid: &Grid,
-        layout: &BoundaryLayout,
-        reflection: &WallReflection,
-        position: &mut [DVec3],
-        velocity: &mut [DVec3],
-        outcome: &mut [MoveOutcome],
-        dt: f64,
-    ) -> () => move_block_in;
+/// [`move_parcel`] for up to [`DRAG_LANES`] parcels, in place: `position`
+/// moves by Δt·`velocity`, `velocity` becomes the velocity after the walls
+/// and `outcome` says where each parcel ended. The start of the move runs in
+/// SIMD lanes (the [`Portable`] ones, as `update_block`); the parcels whose
+/// step ends on or past a boundary go on from their lane's start through
+/// [`move_parcel`]'s crossings. Each parcel's result is the same bits as its
+/// own [`move_parcel`] call. The three slices have one length, 1 to
+/// [`DRAG_LANES`].
+#[inline]
+pub fn move_block(
+    grid: &Grid,
+    layout: &BoundaryLayout,
+    reflection: &WallReflection,
+    position: &mut [DVec3],
+    velocity: &mut [DVec3],
+    outcome: &mut [MoveOutcome],
+    dt: f64,
+) {
+    move_block_on::<Portable>(grid, layout, reflection, position, velocity, outcome, dt)
 }
 
+/// [`move_block`] on lanes `L`.
 #[inline(always)]
-fn move_block_in<L: Lanes>(
+pub fn move_block_on<L: Lanes>(
     grid: &Grid,
     layout: &BoundaryLayout,
     reflection: &WallReflection,
@@ -182,11 +184,9 @@ fn move_block_in<L: Lanes>(
     let lo = DVec3::from_array(grid.origin());
     let hi = DVec3::from_array(grid.upper());
     // A short block repeats its last parcel in the spare lanes.
-    let lane =
-        |values: &[DVec3]| -> [DVec3; DRAG_LANES] { std::array::from_fn(|l| values[l.min(n - 1)]) };
     let start = start_move(
-        V3::<L>::from_lanes(&lane(position)),
-        V3::from_lanes(&lane(velocity)),
+        V3::<L>::lanes_of(|l| position[l.min(n - 1)]),
+        V3::lanes_of(|l| velocity[l.min(n - 1)]),
         lo,
         hi,
         dt,
@@ -455,7 +455,7 @@ mod tests {
         assert!(grid.contains(x) && v.is_finite());
     }
 
-    /// `move_block_in` on lanes `L`, on copies of the block's first `n`.
+    /// `move_block_on` on lanes `L`, on copies of the block's first `n`.
     fn moved<L: Lanes>(
         grid: &Grid,
         layout: &BoundaryLayout,
@@ -470,7 +470,7 @@ mod tests {
             normal_restitution: 0.5,
             tangential_retention: 0.9,
         };
-        move_block_in::<L>(
+        move_block_on::<L>(
             grid,
             layout,
             &r,

@@ -52,9 +52,15 @@ pub trait Lanes: Real {
     /// Where a lane's bits equal `bits`.
     fn bits_eq(self, bits: u64) -> Self::Mask;
     /// The natural logarithm of each lane ([`crate::simd_math::ln`]).
-    fn ln(self) -> Self;
+    #[inline(always)]
+    fn ln(self) -> Self {
+        crate::simd_math::ln(self)
+    }
     /// e to the power of each lane ([`crate::simd_math::exp`]).
-    fn exp(self) -> Self;
+    #[inline(always)]
+    fn exp(self) -> Self {
+        crate::simd_math::exp(self)
+    }
 }
 
 /// `pub fn name(args) -> R` that runs `generic::<L>(args)` with the lanes
@@ -411,14 +417,6 @@ impl Lanes for F64x8 {
     #[inline(always)]
     fn bits_eq(self, bits: u64) -> Mask8 {
         Mask8(each(self.to_bits(), |b| bits_of(b == bits)))
-    }
-    #[inline(always)]
-    fn ln(self) -> Self {
-        crate::simd_math::ln(self)
-    }
-    #[inline(always)]
-    fn exp(self) -> Self {
-        crate::simd_math::exp(self)
     }
 }
 

@@ -235,12 +235,4 @@ impl Lanes for Avx2 {
             _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_castpd_si256(a), b))
         }))
     }
-    #[inline(always)]
-    fn ln(self) -> Self {
-        crate::simd_math::ln(self)
-    }
-    #[inline(always)]
-    fn exp(self) -> Self {
-        crate::simd_math::exp(self)
-    }
 }

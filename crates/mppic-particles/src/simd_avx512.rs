@@ -191,12 +191,4 @@ impl Lanes for Avx512 {
     fn bits_eq(self, b: u64) -> Avx512Mask {
         Avx512Mask(unsafe { _mm512_cmpeq_epi64_mask(bits(self.0), splat_bits(b)) })
     }
-    #[inline(always)]
-    fn ln(self) -> Self {
-        crate::simd_math::ln(self)
-    }
-    #[inline(always)]
-    fn exp(self) -> Self {
-        crate::simd_math::exp(self)
-    }
 }

@@ -156,10 +156,10 @@ impl DragLaw for Snider2001Law {
         self.coefficients(&[*p; DRAG_LANES])[0]
     }
 
-    /// Eight parcels in SIMD lanes ([`Lanes`], the best the CPU has). θf^−2.65 and Re^0.687 are
-    /// `exp(a ln x)` with [`crate::simd_math`]'s `ln` and `exp` (the bits of
-    /// `wide` 1.8.0's on SSE2), which agree with the standard library's to
-    /// 33 ULP at most
+    /// Eight parcels in SIMD lanes (the widest the CPU has, [`Lanes`]).
+    /// θf^−2.65 and Re^0.687 are `exp(a ln x)` with [`crate::simd_math`]'s
+    /// `ln` and `exp` (the bits of `wide` 1.8.0's on SSE2), which agree with
+    /// the standard library's to 33 ULP at most
     /// (4·10⁻¹⁵ relative) over θf ∈ [0.01, 1] and Re ∈ (0, 1000); at θf = 1
     /// the hindrance is exactly 1, at Re = 0 the correction exactly 0. Each
     /// lane is computed on its own, so a parcel's D does not depend on its
@@ -171,8 +171,8 @@ impl DragLaw for Snider2001Law {
 }
 
 on_best_lanes! {
-    /// [`Snider2001Law`]'s eight lanes, on AVX-512 where the CPU has it
-    /// (same bits: [`crate::simd`]).
+    /// [`Snider2001Law`]'s eight lanes, on the widest the CPU has (same
+    /// bits: [`crate::simd`]).
     fn snider_coefficients(
         law: &Snider2001Law,
         p: &[DragInputs; DRAG_LANES],
@@ -526,7 +526,7 @@ mod tests {
 
     proptest::proptest! {
         /// The law's lanes give the same bits on every kind of lanes (plain
-        /// arrays, SSE2, AVX-512 where the CPU has it), on both sides of
+        /// arrays, SSE2, AVX2 and AVX-512 where the CPU has them), on both sides of
         /// Re = 1000 and for θf outside [0, 1] or NaN.
         #[test]
         fn every_kind_of_lanes_gives_the_same_bits(

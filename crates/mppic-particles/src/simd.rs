@@ -122,7 +122,8 @@ pub(crate) unsafe fn on_avx2<R>(f: impl FnOnce() -> R) -> R {
 }
 
 /// The results of `generic::<L>(args)` for every kind of lanes this CPU
-/// runs: [`F64x8`], SSE2's, and AVX-512's where the CPU has it (tests).
+/// runs: [`F64x8`], SSE2's, and AVX2's and AVX-512's where the CPU has
+/// them (tests).
 #[cfg(test)]
 macro_rules! on_every_lanes {
     ($generic:ident ( $($arg:expr),* $(,)? )) => {{
@@ -152,12 +153,14 @@ macro_rules! on_every_lanes {
 #[cfg(test)]
 pub(crate) use on_every_lanes;
 
-/// The lanes of a CPU without AVX-512: SSE2's on x86_64, [`F64x8`]
-/// elsewhere.
+/// The lanes every CPU of the target runs: SSE2's on x86_64, [`F64x8`]
+/// elsewhere (the split update's and the move's, and the drag law's on a
+/// CPU without AVX2).
 #[cfg(target_arch = "x86_64")]
 pub type Portable = crate::simd_sse2::Sse2;
-/// The lanes of a CPU without AVX-512: SSE2's on x86_64, [`F64x8`]
-/// elsewhere.
+/// The lanes every CPU of the target runs: SSE2's on x86_64, [`F64x8`]
+/// elsewhere (the split update's and the move's, and the drag law's on a
+/// CPU without AVX2).
 #[cfg(not(target_arch = "x86_64"))]
 pub type Portable = F64x8;
 
@@ -167,7 +170,7 @@ pub type Portable = F64x8;
 /// problem).
 pub const SIMD_ENV: &str = "MPPIC_SIMD";
 
-/// The lanes the block functions run on.
+/// The lanes `on_best_lanes!`'s functions (the drag law) run on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LaneKind {
     /// [`Portable`]: SSE2 on x86_64, [`F64x8`] elsewhere.
@@ -306,18 +309,6 @@ impl F64x8 {
     #[inline(always)]
     pub fn is_nan(self) -> Mask8 {
         Mask8(each(self.0, |a| bits_of(a.is_nan())))
-    }
-    /// Where a lane is neither infinite nor NaN (its exponent is not all
-    /// ones).
-    #[inline(always)]
-    pub fn is_finite(self) -> Mask8 {
-        const EXPONENT: u64 = 0x7FF0_0000_0000_0000;
-        Mask8(each(self.to_bits(), |b| bits_of(b & EXPONENT != EXPONENT)))
-    }
-    /// Where a lane's sign bit is set (−0.0 and negative NaNs included).
-    #[inline(always)]
-    pub fn is_sign_negative(self) -> Mask8 {
-        Mask8(each(self.to_bits(), |b| bits_of(b >> 63 != 0)))
     }
     /// `self < other ? self : other` in each lane (x86's `minpd`: a NaN in
     /// either gives `other`).
@@ -488,8 +479,6 @@ mod tests {
         assert_eq!(a.ge(b).to_bitmask(), 0b1110_0100);
         assert_eq!(a.ne(b).to_bitmask(), 0b1111_1011);
         assert_eq!(a.is_nan().to_bitmask(), 0b0000_1000);
-        assert_eq!(a.is_finite().to_bitmask(), 0b1011_0111);
-        assert_eq!(a.is_sign_negative().to_bitmask(), 0b0001_0010);
         let picked = lt.select(a, F64x8::splat(7.0)).to_array();
         assert_eq!(picked[0].to_bits(), 0.0f64.to_bits());
         assert_eq!(picked[1].to_bits(), (-0.0f64).to_bits());

@@ -238,7 +238,7 @@ mod tests {
     use proptest::prelude::*;
 
     /// ln and exp of `x` on every kind of lanes this CPU runs (plain
-    /// arrays, SSE2, and AVX-512 where the CPU has it), as bits.
+    /// arrays, SSE2, and AVX2 and AVX-512 where the CPU has them), as bits.
     fn ours(x: [f64; 8]) -> Vec<[[u64; 8]; 2]> {
         let bits = |v: [f64; 8]| v.map(f64::to_bits);
         let mut out = vec![[ln(F64x8(x)).to_bits(), exp(F64x8(x)).to_bits()]];

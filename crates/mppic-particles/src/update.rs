@@ -593,7 +593,7 @@ pub fn update_block(
 
 /// [`update_block`] on lanes `L`.
 #[inline(always)]
-pub fn update_block_on<L: Lanes>(
+fn update_block_on<L: Lanes>(
     velocity: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -630,7 +630,7 @@ pub fn split_block(
 
 /// [`split_block`] on lanes `L`.
 #[inline(always)]
-pub fn split_block_on<L: Lanes>(
+fn split_block_on<L: Lanes>(
     u_tilde: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -1093,7 +1093,7 @@ mod tests {
 
     proptest::proptest! {
         /// The block update and split give the same bits on every kind of
-        /// lanes (plain arrays, SSE2, AVX-512 where the CPU has it), with
+        /// lanes (plain arrays, SSE2, AVX2 and AVX-512 where the CPU has them), with
         /// every stage option and at the values where branches meet.
         #[test]
         fn every_kind_of_lanes_gives_the_same_bits(seed in proptest::prelude::any::<u64>()) {

@@ -167,7 +167,7 @@ pub fn move_block(
 
 /// [`move_block`] on lanes `L`.
 #[inline(always)]
-pub fn move_block_on<L: Lanes>(
+fn move_block_on<L: Lanes>(
     grid: &Grid,
     layout: &BoundaryLayout,
     reflection: &WallReflection,
@@ -494,7 +494,7 @@ mod tests {
 
     proptest::proptest! {
         /// Moves in lanes give the same bits on every kind of lanes (plain
-        /// arrays, SSE2, AVX-512 where the CPU has it), inside the box and
+        /// arrays, SSE2, AVX2 and AVX-512 where the CPU has them), inside the box and
         /// through its walls, for full and short blocks.
         #[test]
         fn every_kind_of_lanes_gives_the_same_bits(

@@ -9,7 +9,7 @@
 //! plus its boundary (Dirichlet) terms. Applying it:
 //! `(A x)_c = diag_c x_c − Σ_nb K_{c,nb} x_nb` (see `docs/pressure-equation.md`).
 
-use std::cell::RefCell;
+use std::cell::Cell;
 
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
@@ -462,7 +462,24 @@ pub(crate) fn dot_chunk(ca: &[f64], cb: &[f64]) -> f64 {
 }
 
 thread_local! {
-    static PARTIALS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+    /// Scratch for the per-chunk partials of [`chunked_sum`] and
+    /// [`update_and_norm`], reused between calls on a thread.
+    static PARTIALS: Cell<Vec<f64>> = const { Cell::new(Vec::new()) };
+}
+
+/// `f` on this thread's [`PARTIALS`], `len` long. The vector is taken out
+/// of the thread-local for the call and put back after it: while a
+/// parallel loop inside `f` waits for its chunks, rayon may run another
+/// job on this thread, which may sum too (a momentum solve stolen from
+/// `each_component` while another solve's `dot` waits), and which then
+/// finds the slot empty and uses a vector of its own. A `RefCell` held
+/// across the loop would panic there instead.
+fn with_partials<R>(len: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
+    let mut partials = PARTIALS.take();
+    partials.resize(len, 0.0);
+    let out = f(&mut partials);
+    PARTIALS.set(partials);
+    out
 }
 
 /// Sum of per-chunk partials computed (in parallel on long vectors) by
@@ -476,9 +493,7 @@ where
     if n < PAR_MIN {
         return (0..chunks).fold(0.0, |t, c| t + f(c));
     }
-    PARTIALS.with(|p| {
-        let mut p = p.borrow_mut();
-        p.resize(chunks, 0.0);
+    with_partials(chunks, |p| {
         p.par_iter_mut().enumerate().for_each(|(c, v)| *v = f(c));
         p.iter().fold(0.0, |t, v| t + v)
     })
@@ -838,9 +853,7 @@ fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f6
         }
         return t;
     }
-    PARTIALS.with(|part| {
-        let mut part = part.borrow_mut();
-        part.resize(n.div_ceil(CHUNK), 0.0);
+    with_partials(n.div_ceil(CHUNK), |part| {
         x.par_chunks_mut(CHUNK)
             .zip(r.par_chunks_mut(CHUNK))
             .zip(p.par_chunks(CHUNK))
@@ -1408,6 +1421,43 @@ impl PressureSystem {
 mod tests {
     use super::*;
     use crate::{PressureSolver, SolverControl};
+
+    /// A sum may run inside another sum's parallel loop on the same thread
+    /// (what rayon does when a waiting thread takes another job that also
+    /// sums): the inner sum gets partials of its own and both results are
+    /// those of the sums run apart, bit for bit, on one and on two threads.
+    #[test]
+    fn a_sum_inside_a_sum_on_the_same_thread_is_exact() {
+        let n = PAR_MIN + 2 * CHUNK + 3;
+        let a: Vec<f64> = (0..n).map(|i| ((i * 31) % 101) as f64 * 1e-2).collect();
+        let b: Vec<f64> = (0..n)
+            .map(|i| ((i * 17) % 89) as f64 * 2e-2 - 0.5)
+            .collect();
+        let inner = dot(&a, &b);
+        let outer_alone = dot(&a, &a);
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (outer, inners) = pool.install(|| {
+                let inners = std::sync::Mutex::new(Vec::new());
+                let outer = chunked_sum(n, |c| {
+                    // One chunk sums a whole long vector: on one thread this
+                    // runs inside the outer sum's loop, on its thread.
+                    if c == 1 {
+                        inners.lock().unwrap().push(dot(&a, &b));
+                    }
+                    let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+                    dot_chunk(&a[r.clone()], &a[r])
+                });
+                (outer, inners.into_inner().unwrap())
+            });
+            assert_eq!(outer.to_bits(), outer_alone.to_bits(), "{threads} threads");
+            assert_eq!(inners.len(), 1);
+            assert_eq!(inners[0].to_bits(), inner.to_bits(), "{threads} threads");
+        }
+    }
 
     /// A loop's write fused with its reductions gives the bits of the
     /// separate passes (`dot`, `chunked_max`), below and above the length

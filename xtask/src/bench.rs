@@ -3,14 +3,14 @@
 
 use std::time::Instant;
 
-use mppic_core::{Simulation, StageTimes};
+use mppic_core::{CaseFile, Simulation, StageTimes};
 
 use crate::verify::load;
 
 /// One benchmarked problem.
 pub struct BenchResult {
     /// Problem label.
-    pub problem: &'static str,
+    pub problem: String,
     /// Steps timed.
     pub steps: u64,
     /// Mean parcels over the timed steps.
@@ -23,6 +23,19 @@ pub struct BenchResult {
     pub wall: f64,
     /// Worker threads it ran on.
     pub threads: usize,
+    /// Mean outer, momentum (x, y, z) and pressure iterations per step.
+    pub iterations: Iterations,
+}
+
+/// Mean fluid iterations per timed step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Iterations {
+    /// Outer (momentum–pressure) iterations.
+    pub outer: f64,
+    /// Momentum iterations of each component, all outer iterations together.
+    pub momentum: [f64; 3],
+    /// Pressure iterations, all corrections together.
+    pub pressure: f64,
 }
 
 fn add(a: &mut StageTimes, b: &StageTimes) {
@@ -35,29 +48,52 @@ fn add(a: &mut StageTimes, b: &StageTimes) {
 }
 
 /// Run `steps` steps of a shipped case after `warm` untimed ones.
-pub fn run(problem: &'static str, file: &str, warm: u64, steps: u64) -> BenchResult {
-    let case = load(file);
-    let mut sim = Simulation::new(case).expect("case sets up");
+pub fn run(problem: &str, file: &str, warm: u64, steps: u64) -> BenchResult {
+    run_case(problem, load(file), warm, steps).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Run `steps` steps of `case` after `warm` untimed ones; a case that does
+/// not set up or a step that fails is an error message.
+pub fn run_case(
+    problem: &str,
+    case: CaseFile,
+    warm: u64,
+    steps: u64,
+) -> Result<BenchResult, String> {
+    let steps = steps.max(1);
+    let mut sim = Simulation::new(case).map_err(|e| format!("{problem}: {e}"))?;
+    let step = |sim: &mut Simulation| sim.step().map_err(|e| format!("{problem}: {e}"));
     for _ in 0..warm {
-        sim.step().expect("step");
+        step(&mut sim)?;
     }
     let mut stages = StageTimes::default();
     let mut parcels = 0.0;
+    let mut iterations = Iterations::default();
     let started = Instant::now();
     for _ in 0..steps {
-        let d = sim.step().expect("step");
+        let d = step(&mut sim)?;
         add(&mut stages, &d.stages);
         parcels += d.parcels as f64;
+        iterations.outer += d.outer_iterations as f64;
+        for (m, &i) in iterations.momentum.iter_mut().zip(&d.momentum_iterations) {
+            *m += i as f64;
+        }
+        iterations.pressure += d.pressure_iterations as f64;
     }
-    BenchResult {
-        problem,
+    let per_step = 1.0 / steps as f64;
+    iterations.outer *= per_step;
+    iterations.momentum = iterations.momentum.map(|m| m * per_step);
+    iterations.pressure *= per_step;
+    Ok(BenchResult {
+        problem: problem.to_string(),
         steps,
-        parcels: parcels / steps as f64,
+        parcels: parcels * per_step,
         cells: sim.grid().cell_count(),
         stages,
         wall: started.elapsed().as_secs_f64(),
         threads: rayon::current_num_threads(),
-    }
+        iterations,
+    })
 }
 
 /// Peak resident memory of this process (bytes), from /proc/self/status.
@@ -97,6 +133,11 @@ pub fn print(r: &BenchResult) {
         "whole step",
         r.wall / r.steps as f64 * 1e3,
         per(r.wall)
+    );
+    let it = &r.iterations;
+    println!(
+        "  fluid iterations per step: outer {:.2}, momentum {:.1} / {:.1} / {:.1}, pressure {:.1}",
+        it.outer, it.momentum[0], it.momentum[1], it.momentum[2], it.pressure
     );
 }
 
@@ -149,4 +190,37 @@ pub fn against_openfoam(all: &BenchResult) -> bool {
         );
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A short bench of the quick-start case: the counts are the run's, the
+    /// stages fit inside the wall time, and the fluid iterated.
+    #[test]
+    fn a_case_bench_counts_what_it_ran() {
+        let r = run("quick-start", "quickstart.ron", 2, 6);
+        assert_eq!(r.steps, 6);
+        assert_eq!(r.parcels, 6000.0);
+        assert_eq!(r.cells, 250);
+        let staged: f64 = r.stages.named().iter().map(|(_, t)| t).sum();
+        assert!(
+            staged > 0.0 && staged <= r.wall,
+            "{staged} s of {} s",
+            r.wall
+        );
+        assert!(r.iterations.outer >= 1.0);
+        assert!(r.iterations.pressure >= r.iterations.outer);
+        assert!(r.iterations.momentum.iter().all(|&m| m >= 1.0));
+    }
+
+    /// A case that does not set up is an error naming the problem.
+    #[test]
+    fn a_case_that_does_not_set_up_is_an_error() {
+        let mut case = load("quickstart.ron");
+        case.time.step = -1.0;
+        let e = run_case("broken", case, 0, 1).err().expect("an error");
+        assert!(e.starts_with("broken: "), "{e}");
+    }
 }

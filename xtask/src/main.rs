@@ -12,9 +12,11 @@ mod stress;
 mod sweep;
 mod verify;
 
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use mppic_core::CaseFile;
 use verify::Size;
 
 #[derive(Parser)]
@@ -56,11 +58,21 @@ enum Command {
         #[arg(long)]
         jobs: Option<usize>,
     },
-    /// Time the coupled step per stage on problems C and B (case 1).
+    /// Time the coupled step per stage on problems C and B (case 1), or on
+    /// any case file with `--case`.
     Bench {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Time this case file instead of problems C and B.
+        #[arg(long, conflicts_with = "vs_openfoam")]
+        case: Option<PathBuf>,
+        /// With `--case`: untimed steps first (to time a later phase).
+        #[arg(long, default_value_t = 5, requires = "case")]
+        warm: u64,
+        /// With `--case`: timed steps.
+        #[arg(long, default_value_t = 50, requires = "case")]
+        steps: u64,
         /// Also run problem C in OpenFOAM's MPPICFoam (one core) for the same
         /// steps and print the ratio (installs the Debian package if missing
         /// and run as root).
@@ -115,7 +127,15 @@ fn main() -> ExitCode {
         }
         Command::Bench {
             threads,
+            case: Some(case),
+            warm,
+            steps,
+            ..
+        } => on_pool(threads, || bench_case(&case, warm, steps)),
+        Command::Bench {
+            threads,
             vs_openfoam,
+            ..
         } => on_pool(threads, || bench_command(vs_openfoam)),
         Command::Profile {
             case,
@@ -267,6 +287,39 @@ fn on_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> T {
         .build()
         .expect("thread pool")
         .install(f)
+}
+
+/// `cargo xtask bench --case FILE`: one case file, read and validated as
+/// `mppic run` does, timed per stage after `warm` steps.
+fn bench_case(path: &Path, warm: u64, steps: u64) -> ExitCode {
+    let case = match CaseFile::read(path).and_then(|(case, text)| {
+        case.validate(&text, path)?;
+        Ok(case)
+    }) {
+        Ok(case) => case,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let label = format!(
+        "{} ({} after {warm} untimed steps)",
+        path.display(),
+        case.name
+    );
+    match bench::run_case(&label, case, warm, steps) {
+        Ok(r) => {
+            bench::print(&r);
+            if let Some(peak) = bench::peak_memory() {
+                println!("\npeak resident memory {:.1} MB", peak as f64 / 1e6);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }
 
 /// `cargo xtask bench`, on the calling thread's pool.

@@ -44,7 +44,7 @@
 //! parcel's implicit coefficient `c_κ` enters node ζ as `S_ζκ c_κ` and
 //! multiplies that node's own unknown (Eq. 50). Accumulating implicit
 //! coefficients is therefore an ordinary scatter ([`ParcelStencil`] +
-//! [`scatter`]), and the totals it gives equal those of the full expansion
+//! [`scatter()`]), and the totals it gives equal those of the full expansion
 //! (Appendix A; tested in `tests/conservation.rs`).
 //!
 //! ## Deterministic parallel scatter

@@ -9,7 +9,7 @@ use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
 /// Grid value at a parcel, Σ_ξ S_ξ Q_ξ (Eq. 20). With `field` a gradient
 /// stored on faces this is Eq. (22), the interpolated gradient.
 ///
-/// Each row of two x-neighbours is read as one pair ([`crate::row`]); the
+/// Each row of two x-neighbours is read as one pair (`row.rs`); the
 /// sum is the same, in the same order, as the scalar
 /// `w_lo · Q_lo + w_hi · Q_hi` per row, then y, then z.
 ///

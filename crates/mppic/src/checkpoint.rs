@@ -132,7 +132,7 @@ impl<'a> StateArrays<'a> {
 }
 
 /// The checkpoint of the simulation's present state, for the case
-/// `case_text` (an owned copy; [`write`] streams the state instead).
+/// `case_text` (an owned copy; [`write()`] streams the state instead).
 pub fn to_checkpoint(sim: &Simulation, case_text: &str) -> Checkpoint {
     let state = StateArrays::new(sim);
     let mut c = Checkpoint::new(state.header(case_text));

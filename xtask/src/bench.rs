@@ -52,8 +52,8 @@ pub fn run(problem: &str, file: &str, warm: u64, steps: u64) -> BenchResult {
     run_case(problem, load(file), warm, steps).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Run `steps` steps of `case` after `warm` untimed ones; a case that does
-/// not set up or a step that fails is an error message.
+/// Run `steps` steps of `case` (at least one) after `warm` untimed ones; a
+/// case that does not set up or a step that fails is an error message.
 pub fn run_case(
     problem: &str,
     case: CaseFile,

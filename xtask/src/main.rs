@@ -70,8 +70,9 @@ enum Command {
         /// With `--case`: untimed steps first (to time a later phase).
         #[arg(long, default_value_t = 5, requires = "case")]
         warm: u64,
-        /// With `--case`: timed steps.
-        #[arg(long, default_value_t = 50, requires = "case")]
+        /// With `--case`: timed steps (at least 1).
+        #[arg(long, default_value_t = 50, requires = "case",
+              value_parser = clap::value_parser!(u64).range(1..))]
         steps: u64,
         /// Also run problem C in OpenFOAM's MPPICFoam (one core) for the same
         /// steps and print the ratio (installs the Debian package if missing

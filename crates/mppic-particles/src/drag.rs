@@ -511,17 +511,23 @@ mod tests {
             lane in 0usize..8,
         ) {
             let law = Snider2001Law { fluid_density: AIR.density, fluid_viscosity: AIR.viscosity };
-            let block: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| DragInputs {
-                particle_density: 2500.0,
-                radius: radius[l],
-                fluid_fraction: theta_f[l],
-                slip_speed: slip[l],
-            });
+            let block = sand_block(&theta_f, &slip, &radius);
             let d = law.coefficients(&block);
             let alone = law.coefficient(&block[lane]);
             proptest::prop_assert_eq!(d[lane].to_bits(), alone.to_bits());
             proptest::prop_assert!(d[lane].is_finite() && d[lane] > 0.0);
         }
+    }
+
+    /// Eight parcels of sand (ρp 2500 kg/m³) with the given θf, slip
+    /// speeds (m/s) and radii (m), for the lane tests.
+    fn sand_block(theta_f: &[f64], slip: &[f64], radius: &[f64]) -> [DragInputs; DRAG_LANES] {
+        std::array::from_fn(|l| DragInputs {
+            particle_density: 2500.0,
+            radius: radius[l],
+            fluid_fraction: theta_f[l],
+            slip_speed: slip[l],
+        })
     }
 
     proptest::proptest! {
@@ -535,12 +541,7 @@ mod tests {
             radius in proptest::array::uniform8(1e-6f64..1e-2),
         ) {
             let law = Snider2001Law { fluid_density: AIR.density, fluid_viscosity: AIR.viscosity };
-            let block: [DragInputs; DRAG_LANES] = std::array::from_fn(|l| DragInputs {
-                particle_density: 2500.0,
-                radius: radius[l],
-                fluid_fraction: theta_f[l],
-                slip_speed: slip[l],
-            });
+            let block = sand_block(&theta_f, &slip, &radius);
             let all = crate::simd::on_every_lanes!(snider_coefficients_in(&law, &block));
             for other in &all[1..] {
                 proptest::prop_assert_eq!(other.map(f64::to_bits), all[0].map(f64::to_bits));

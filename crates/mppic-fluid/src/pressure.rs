@@ -359,16 +359,27 @@ impl Stencil {
         }
         let first = if start == 0 { 2 } else { 1 };
         let mut i = first;
-        if has == [true; 4] {
-            while i + 1 < n {
-                let c = r + i;
-                let v = bb[i]
-                    + cx[i] * rd(c + 1)
-                    + cx[i - 1] * rd(c - 1)
-                    + (cyp[i] * rd(c + sy) + cym[i] * rd(c - sy))
-                    + (czp[i] * rd(c + sz) + czm[i] * rd(c - sz));
-                unsafe { *x.add(c) = v * id[i] };
-                i += 2;
+        if has == [true; 4] && i + 1 < n {
+            // SAFETY: `i` runs over `first ..= n − 2` with `first ≥ 1`, so
+            // `i − 1` and `i + 1` lie in the row's slices (each `n` long);
+            // an interior row's cells have all six neighbours in the block,
+            // so `c ± 1`, `c ± sy` and `c ± sz` lie inside `x`'s cells.
+            unsafe {
+                let xr = x.add(r);
+                let (xyp, xym) = (xr.add(sy), xr.sub(sy));
+                let (xzp, xzm) = (xr.add(sz), xr.sub(sz));
+                let (bp, cxp, idp) = (bb.as_ptr(), cx.as_ptr(), id.as_ptr());
+                let (cyp, cym) = (cyp.as_ptr(), cym.as_ptr());
+                let (czp, czm) = (czp.as_ptr(), czm.as_ptr());
+                while i + 1 < n {
+                    let v = *bp.add(i)
+                        + *cxp.add(i) * *xr.add(i + 1)
+                        + *cxp.add(i - 1) * *xr.add(i - 1)
+                        + (*cyp.add(i) * *xyp.add(i) + *cym.add(i) * *xym.add(i))
+                        + (*czp.add(i) * *xzp.add(i) + *czm.add(i) * *xzm.add(i));
+                    *xr.add(i) = v * *idp.add(i);
+                    i += 2;
+                }
             }
         } else {
             while i + 1 < n {

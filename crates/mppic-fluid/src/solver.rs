@@ -456,7 +456,7 @@ impl FaceSet {
     /// Outward mass flux (kg/s) through the CV face of node `idx` towards
     /// direction (`b`, `upper`); `None` for the CV face that is the
     /// boundary face itself (own axis at a boundary node).
-    #[inline]
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn cv_face_flux(
         &self,
@@ -1174,8 +1174,12 @@ impl FaceSet {
     ) {
         self.fresh_scale = None;
         let a = self.axis;
-        let n = self.len();
-        for idx in 0..n {
+        let dims = self.dims;
+        // Rows in storage order, their (i, j, k) from the loops rather than
+        // divided out of the index.
+        let nodes = (0..dims[2])
+            .flat_map(|k| (0..dims[1]).flat_map(move |j| (0..dims[0]).map(move |i| [i, j, k])));
+        for (idx, ijk) in nodes.enumerate() {
             let start = self.row_ptr[idx] as usize;
             let end = self.row_ptr[idx + 1] as usize;
             if self.kind[idx] == NodeKind::Fixed {
@@ -1193,7 +1197,6 @@ impl FaceSet {
             // neighbours below.
             let mut a_p = inertia + cv.drag.at(idx);
             let mut a_nb_sum = 0.0;
-            let ijk = node_ijk(idx, self.dims);
             let mut diag_pos = start;
             for (pos, &dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
                 if dir == DIAG {

@@ -1522,6 +1522,98 @@ mod tests {
         }
     }
 
+    /// A red–black half-sweep pair equals the textbook update, cell by
+    /// cell, on an operator whose couplings differ in every direction (so
+    /// that a coupling read from the wrong side shows): from a guess and
+    /// from zero, red first and black first, on one thread (the fused
+    /// pass over the planes) and on two (the colours' planes in parallel,
+    /// on a grid long enough for it).
+    #[test]
+    fn gauss_seidel_pair_is_the_textbook_sweep() {
+        // A deterministic spread of values in [lo, lo + 1).
+        let spread = |i: usize, salt: usize, lo: f64| {
+            lo + ((i * 2654435761 + salt * 40503) % 10007) as f64 / 10007.0
+        };
+        for (dims, threads) in [([7, 6, 5], 1), ([33, 34, 30], 1), ([33, 34, 30], 2)] {
+            let [nx, ny, nz] = dims;
+            let n = nx * ny * nz;
+            let mut op = Stencil::zeros(dims);
+            for c in 0..n {
+                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+                op.cx[c] = if i + 1 < nx { spread(c, 1, 0.5) } else { 0.0 };
+                op.cy[c] = if j + 1 < ny { spread(c, 2, 0.5) } else { 0.0 };
+                op.cz[c] = if k + 1 < nz { spread(c, 3, 0.5) } else { 0.0 };
+            }
+            // Neighbours of cell c with their couplings.
+            let neighbours = |c: usize| {
+                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+                let (sy, sz) = (nx, nx * ny);
+                let mut v = Vec::new();
+                if i + 1 < nx {
+                    v.push((c + 1, op.cx[c]));
+                }
+                if i > 0 {
+                    v.push((c - 1, op.cx[c - 1]));
+                }
+                if j + 1 < ny {
+                    v.push((c + sy, op.cy[c]));
+                }
+                if j > 0 {
+                    v.push((c - sy, op.cy[c - sy]));
+                }
+                if k + 1 < nz {
+                    v.push((c + sz, op.cz[c]));
+                }
+                if k > 0 {
+                    v.push((c - sz, op.cz[c - sz]));
+                }
+                v
+            };
+            let diag: Vec<f64> = (0..n)
+                .map(|c| neighbours(c).iter().map(|(_, k)| k).sum::<f64>() + spread(c, 4, 0.1))
+                .collect();
+            op.diag.copy_from_slice(&diag);
+            let inv_diag: Vec<f64> = diag.iter().map(|d| 1.0 / d).collect();
+            let b: Vec<f64> = (0..n).map(|c| spread(c, 5, -0.5)).collect();
+            let guess: Vec<f64> = (0..n).map(|c| spread(c, 6, -0.5)).collect();
+            let half_sweep = |x: &mut Vec<f64>, colour: usize| {
+                for c in 0..n {
+                    let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+                    if (i + j + k) % 2 == colour {
+                        let pull: f64 = neighbours(c).iter().map(|&(m, k)| k * x[m]).sum();
+                        x[c] = (b[c] + pull) * inv_diag[c];
+                    }
+                }
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            for (first, from_zero) in [(0, false), (1, false), (0, true)] {
+                let start = if from_zero {
+                    vec![0.0; n]
+                } else {
+                    guess.clone()
+                };
+                let mut want = start.clone();
+                half_sweep(&mut want, first);
+                half_sweep(&mut want, 1 - first);
+                let mut got = start;
+                pool.install(|| op.gauss_seidel_pair(&b, &inv_diag, &mut got, first, from_zero));
+                let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                for c in 0..n {
+                    assert!(
+                        (got[c] - want[c]).abs() <= 1e-12 * scale,
+                        "{dims:?} on {threads} threads, first {first}, from zero {from_zero}: \
+                         cell {c} {} against {}",
+                        got[c],
+                        want[c]
+                    );
+                }
+            }
+        }
+    }
+
     /// A pinned 7-point operator with cell sizes `h` and a factor-3 jump.
     fn operator(sys: &mut PressureSystem, h: [f64; 3]) {
         let op = &mut sys.op;

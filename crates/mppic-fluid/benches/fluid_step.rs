@@ -1,6 +1,11 @@
-//! Criterion benchmarks: one full fluid step and the pressure solve alone on
-//! the problem B grids (40 × 40 × 80 and 50 × 50 × 90, 10 × 10 × 20 cm),
-//! with a factor-3 jump of the coefficients across the mid plane.
+//! Criterion benchmarks of the fluid solver:
+//! - `fluid_step/…`: one full fluid step on the problem B grids (40 × 40 × 80
+//!   and 50 × 50 × 90, 10 × 10 × 20 cm) with the particle sums of its
+//!   suspension, from the settled hydrostatic state;
+//! - `pressure_solve/…`: the pressure solve alone (multigrid CG to a
+//!   relative residual of 1e−8, one warm solve per iteration of the bench)
+//!   on the problem B grids and problem C's 15 × 15 × 40, on an operator
+//!   whose couplings triple across the mid plane, with one reference cell.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use mppic_fluid::*;
@@ -10,7 +15,11 @@ use mppic_grid::BoundaryLayout;
 mod problem_b;
 use problem_b::{coupling, problem_b};
 
-fn bench(c: &mut Criterion) {
+#[path = "common/jump_operator.rs"]
+mod jump_operator;
+use jump_operator::{compatible_rhs, fill_jump_operator};
+
+fn fluid_step(c: &mut Criterion) {
     let dt = 2e-3;
     for cells in [[40, 40, 80], [50, 50, 90]] {
         let grid = problem_b(cells);
@@ -42,9 +51,34 @@ fn bench(c: &mut Criterion) {
     }
 }
 
+fn pressure_solve(c: &mut Criterion) {
+    let control = SolverControl {
+        relative_tolerance: 1e-8,
+        absolute_tolerance: 0.0,
+        max_iterations: 500,
+    };
+    for dims in [[40, 40, 80], [50, 50, 90], [15, 15, 40]] {
+        let mut sys = PressureSystem::new(dims, PressureSolver::MultigridCg).unwrap();
+        fill_jump_operator(&mut sys.op);
+        assert!(sys.prepare(), "the jump operator is positive definite");
+        let b = compatible_rhs(dims);
+        let mut x = vec![0.0; b.len()];
+        let first = sys.solve(&b, &mut x, &control);
+        assert!(first.converged, "{first:?}");
+        eprintln!("{dims:?} pressure solve: {} iterations", first.iterations);
+        let name = format!("{}x{}x{}", dims[0], dims[1], dims[2]);
+        c.bench_function(&format!("pressure_solve/{name}/MultigridCg"), |bench| {
+            bench.iter(|| {
+                x.fill(0.0);
+                sys.solve(&b, &mut x, &control)
+            })
+        });
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10);
-    targets = bench
+    targets = fluid_step, pressure_solve
 }
 criterion_main!(benches);

@@ -8,6 +8,10 @@ use std::time::Instant;
 
 use mppic_fluid::{PressureSolver, PressureSystem, SolverControl};
 
+#[path = "../benches/common/jump_operator.rs"]
+mod jump_operator;
+use jump_operator::{compatible_rhs, fill_jump_operator};
+
 fn main() {
     let control = SolverControl {
         relative_tolerance: 1e-8,
@@ -35,52 +39,9 @@ fn main() {
         }
         for kind in kinds {
             let mut sys = PressureSystem::new(dims, kind).unwrap();
-            let [nx, ny, nz] = dims;
-            let h = [0.1 / nx as f64, 0.1 / ny as f64, 0.2 / nz as f64];
-            let op = &mut sys.op;
-            for k in 0..nz {
-                for j in 0..ny {
-                    for i in 0..nx {
-                        let c = i + nx * (j + ny * k);
-                        let s = if k >= nz / 2 { 3.0 } else { 1.0 };
-                        if i + 1 < nx {
-                            op.cx[c] = s * h[1] * h[2] / h[0];
-                        }
-                        if j + 1 < ny {
-                            op.cy[c] = s * h[0] * h[2] / h[1];
-                        }
-                        if k + 1 < nz {
-                            op.cz[c] = if k + 1 == nz / 2 { 2.0 } else { s } * h[0] * h[1] / h[2];
-                        }
-                    }
-                }
-            }
-            for k in 0..nz {
-                for j in 0..ny {
-                    for i in 0..nx {
-                        let c = i + nx * (j + ny * k);
-                        let mut s = op.cx[c] + op.cy[c] + op.cz[c];
-                        if i > 0 {
-                            s += op.cx[c - 1];
-                        }
-                        if j > 0 {
-                            s += op.cy[c - nx];
-                        }
-                        if k > 0 {
-                            s += op.cz[c - nx * ny];
-                        }
-                        op.diag[c] = s;
-                    }
-                }
-            }
-            op.diag[0] *= 2.0; // the reference-cell tie
-            let n = nx * ny * nz;
-            // A compatible right-hand side with a smooth and a rough part.
-            let mut b: Vec<f64> = (0..n)
-                .map(|c| ((c as f64) * 0.37).sin() + ((c / (nx * ny)) as f64 * 0.2).cos())
-                .collect();
-            let mean = b.iter().sum::<f64>() / n as f64;
-            b.iter_mut().for_each(|v| *v -= mean);
+            fill_jump_operator(&mut sys.op);
+            let n: usize = dims.iter().product();
+            let b = compatible_rhs(dims);
             if let Some(mg) = sys.multigrid_mut() {
                 // Tuning knobs: MG_SWEEPS, MG_SCALE.
                 if let Some(s) = std::env::var("MG_SWEEPS").ok().and_then(|v| v.parse().ok()) {

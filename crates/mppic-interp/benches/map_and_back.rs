@@ -1,8 +1,11 @@
-//! Map and back for 10⁶ parcels on a 64³ grid (issue 2's benchmark):
-//! scatter of particle volume to cells plus one momentum weight to each of
-//! the three face sets, and gather of the three face velocities and the cell
-//! volume fraction. Sorted by cell (coloured, deterministic parallel) and
-//! unsorted (sequential scatter), on one thread and on all threads.
+//! Map and back for 10⁶ parcels on a 64³ grid (issue 2's benchmark), and
+//! at the sizes of problems C (162,057 parcels, 15 × 15 × 40 cells) and B
+//! case 1 (530,000 parcels, 40 × 40 × 80 cells) with the parcels spread
+//! uniformly over the box: scatter of particle volume to cells plus one
+//! momentum weight to each of the three face sets, and gather of the three
+//! face velocities and the cell volume fraction. Sorted by cell (coloured,
+//! deterministic parallel) and unsorted (sequential scatter), on one thread
+//! and on all threads.
 
 use std::hint::black_box;
 
@@ -15,8 +18,34 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-const PARCELS: usize = 1_000_000;
-const N: usize = 64;
+/// One benchmark size: parcels in a box of `cells`.
+struct Size {
+    name: &'static str,
+    parcels: usize,
+    cells: [usize; 3],
+    extent: [f64; 3],
+}
+
+const SIZES: [Size; 3] = [
+    Size {
+        name: "map_and_back_1e6_parcels_64cubed",
+        parcels: 1_000_000,
+        cells: [64; 3],
+        extent: [1.0; 3],
+    },
+    Size {
+        name: "map_and_back_problem_c",
+        parcels: 162_057,
+        cells: [15, 15, 40],
+        extent: [0.138, 0.138, 0.30],
+    },
+    Size {
+        name: "map_and_back_problem_b1",
+        parcels: 530_000,
+        cells: [40, 40, 80],
+        extent: [0.1, 0.1, 0.2],
+    },
+];
 
 struct Setup {
     interp: Interpolator,
@@ -29,20 +58,22 @@ struct Setup {
     out: Vec<[f64; 4]>,
 }
 
-fn setup(sorted: bool) -> Setup {
-    let grid = Grid::from_extent([N; 3], [1.0; 3], [0.0; 3]).unwrap();
+fn setup(size: &Size, sorted: bool) -> Setup {
+    let grid = Grid::from_extent(size.cells, size.extent, [0.0; 3]).unwrap();
     let interp = Interpolator::new(&grid);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let mut positions: Vec<DVec3> = (0..PARCELS)
-        .map(|_| DVec3::new(rng.random(), rng.random(), rng.random()))
+    let extent = DVec3::from(size.extent);
+    let mut positions: Vec<DVec3> = (0..size.parcels)
+        .map(|_| DVec3::new(rng.random(), rng.random(), rng.random()) * extent)
         .collect();
-    let mut layer_offsets = vec![0; N + 1];
+    let layers = size.cells[2];
+    let mut layer_offsets = vec![0; layers + 1];
     if sorted {
         positions.sort_by_key(|p| interp.cell_index(*p));
         for p in &positions {
             layer_offsets[interp.stencil(*p).cell[2] as usize + 1] += 1;
         }
-        for k in 0..N {
+        for k in 0..layers {
             layer_offsets[k + 1] += layer_offsets[k];
         }
     }
@@ -51,11 +82,11 @@ fn setup(sorted: bool) -> Setup {
         d[0] * d[1] * d[2]
     };
     Setup {
-        volume: vec![1e-9; PARCELS],
-        cell: vec![0.0; N * N * N],
+        volume: vec![1e-9; size.parcels],
+        cell: vec![0.0; grid.cell_count()],
         faces: Axis::ALL.map(|a| vec![0.0; face_len(a)]),
         velocity: Axis::ALL.map(|a| vec![0.1; face_len(a)]),
-        out: vec![[0.0; 4]; PARCELS],
+        out: vec![[0.0; 4]; size.parcels],
         positions,
         layer_offsets,
         interp,
@@ -129,28 +160,30 @@ fn map_and_back_coloured(s: &mut Setup) {
 
 fn bench(c: &mut Criterion) {
     let threads = rayon::current_num_threads();
-    let mut group = c.benchmark_group("map_and_back_1e6_parcels_64cubed");
-    group.throughput(Throughput::Elements(PARCELS as u64));
-    group.sample_size(10);
-    let mut unsorted = setup(false);
-    group.bench_function("unsorted/sequential", |b| {
-        b.iter(|| map_and_back_sequential(black_box(&mut unsorted)))
-    });
-    let mut sorted = setup(true);
-    group.bench_function("sorted/sequential", |b| {
-        b.iter(|| map_and_back_sequential(black_box(&mut sorted)))
-    });
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .unwrap();
-    group.bench_function("sorted/coloured/1-thread", |b| {
-        b.iter(|| one.install(|| map_and_back_coloured(black_box(&mut sorted))))
-    });
-    group.bench_function(format!("sorted/coloured/{threads}-threads"), |b| {
-        b.iter(|| map_and_back_coloured(black_box(&mut sorted)))
-    });
-    group.finish();
+    for size in &SIZES {
+        let mut group = c.benchmark_group(size.name);
+        group.throughput(Throughput::Elements(size.parcels as u64));
+        group.sample_size(10);
+        let mut unsorted = setup(size, false);
+        group.bench_function("unsorted/sequential", |b| {
+            b.iter(|| map_and_back_sequential(black_box(&mut unsorted)))
+        });
+        let mut sorted = setup(size, true);
+        group.bench_function("sorted/sequential", |b| {
+            b.iter(|| map_and_back_sequential(black_box(&mut sorted)))
+        });
+        group.bench_function("sorted/coloured/1-thread", |b| {
+            b.iter(|| one.install(|| map_and_back_coloured(black_box(&mut sorted))))
+        });
+        group.bench_function(format!("sorted/coloured/{threads}-threads"), |b| {
+            b.iter(|| map_and_back_coloured(black_box(&mut sorted)))
+        });
+        group.finish();
+    }
 }
 
 criterion_group!(benches, bench);

@@ -381,12 +381,48 @@ impl Stencil {
                     i += 2;
                 }
             }
-        } else {
-            while i + 1 < n {
-                let c = r + i;
-                let v = bb[i] + cx[i] * rd(c + 1) + cx[i - 1] * rd(c - 1);
-                unsafe { *x.add(c) = (v + cross(i)) * id[i] };
-                i += 2;
+        } else if i + 1 < n {
+            // A row on the block's boundary: the rows across that exist, in
+            // the order `cross` adds them, each as (coupling, x) at the row.
+            let mut across = [(std::ptr::null::<f64>(), std::ptr::null::<f64>()); 4];
+            let mut m = 0;
+            let offsets = [sy as isize, -(sy as isize), sz as isize, -(sz as isize)];
+            for (q, c) in [cyp, cym, czp, czm].into_iter().enumerate() {
+                if has[q] {
+                    // SAFETY: the row across exists (`has[q]`), so its cells
+                    // lie inside `x`'s.
+                    across[m] = (c.as_ptr(), unsafe { x.add(r).offset(offsets[q]) });
+                    m += 1;
+                }
+            }
+            // SAFETY: `i` runs over `first ..= n − 2` with `first ≥ 1`, so
+            // `i − 1` and `i + 1` lie in the row's slices, and the rows
+            // across in `across` have the row's length.
+            unsafe {
+                let xr = x.add(r);
+                let (bp, cxp, idp) = (bb.as_ptr(), cx.as_ptr(), id.as_ptr());
+                // `cross(i)` summed from 0 in the same order, then the row's
+                // own terms, as the closures do: the same bits.
+                macro_rules! sweep {
+                    ($($q:literal),*) => {
+                        while i + 1 < n {
+                            #[allow(unused_mut)]
+                            let mut w = 0.0;
+                            $( w += *across[$q].0.add(i) * *across[$q].1.add(i); )*
+                            let v = *bp.add(i)
+                                + *cxp.add(i) * *xr.add(i + 1)
+                                + *cxp.add(i - 1) * *xr.add(i - 1);
+                            *xr.add(i) = (v + w) * *idp.add(i);
+                            i += 2;
+                        }
+                    };
+                }
+                match m {
+                    0 => sweep!(),
+                    1 => sweep!(0),
+                    2 => sweep!(0, 1),
+                    _ => sweep!(0, 1, 2),
+                }
             }
         }
         if i + 1 == n && i > 0 {

@@ -73,6 +73,31 @@ impl Stencil {
         }
     }
 
+    /// `diag[c] += Σ` of cell `c`'s couplings to its (up to six)
+    /// neighbours, summed as (+x + +y + +z) + −x + −y + −z: with the boundary
+    /// terms already in `diag`, the operator's diagonal.
+    pub fn add_couplings_to_diagonal(&mut self) {
+        let [nx, ny, nz] = self.dims;
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = i + nx * (j + ny * k);
+                    let mut s = self.cx[c] + self.cy[c] + self.cz[c];
+                    if i > 0 {
+                        s += self.cx[c - 1];
+                    }
+                    if j > 0 {
+                        s += self.cy[c - nx];
+                    }
+                    if k > 0 {
+                        s += self.cz[c - nx * ny];
+                    }
+                    self.diag[c] += s;
+                }
+            }
+        }
+    }
+
     /// Number of cells.
     #[inline]
     pub fn len(&self) -> usize {
@@ -1677,20 +1702,9 @@ mod tests {
                 }
             }
         }
-        for c in 0..op.len() {
-            let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
-            let mut s = op.cx[c] + op.cy[c] + op.cz[c];
-            if i > 0 {
-                s += op.cx[c - 1];
-            }
-            if j > 0 {
-                s += op.cy[c - nx];
-            }
-            if k > 0 {
-                s += op.cz[c - nx * ny];
-            }
-            op.diag[c] = s;
-        }
+        // No boundary terms but the tie below: diag from zero.
+        op.diag.fill(0.0);
+        op.add_couplings_to_diagonal();
         op.diag[0] *= 2.0;
     }
 

@@ -1001,25 +1001,7 @@ impl FluidSolver {
                 }
             }
         }
-        let [nx, ny, nz] = op.dims;
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let c = i + nx * (j + ny * k);
-                    let mut s = op.cx[c] + op.cy[c] + op.cz[c];
-                    if i > 0 {
-                        s += op.cx[c - 1];
-                    }
-                    if j > 0 {
-                        s += op.cy[c - nx];
-                    }
-                    if k > 0 {
-                        s += op.cz[c - nx * ny];
-                    }
-                    op.diag[c] += s;
-                }
-            }
-        }
+        op.add_couplings_to_diagonal();
         if self.pinned {
             // Dirichlet tie of the correction at cell 0: with a compatible
             // right-hand side (Σ = 0) it forces p'_0 = 0 exactly.

@@ -34,25 +34,10 @@ pub fn fill_jump_operator(op: &mut Stencil) {
             }
         }
     }
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = i + nx * (j + ny * k);
-                let mut s = op.cx[c] + op.cy[c] + op.cz[c];
-                if i > 0 {
-                    s += op.cx[c - 1];
-                }
-                if j > 0 {
-                    s += op.cy[c - nx];
-                }
-                if k > 0 {
-                    s += op.cz[c - nx * ny];
-                }
-                op.diag[c] = s;
-            }
-        }
-    }
-    op.diag[0] *= 2.0; // the reference-cell tie
+    // No boundary terms but the reference-cell tie.
+    op.diag.fill(0.0);
+    op.add_couplings_to_diagonal();
+    op.diag[0] *= 2.0;
 }
 
 /// A right-hand side of zero sum on `dims` cells.

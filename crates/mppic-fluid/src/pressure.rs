@@ -1108,26 +1108,9 @@ fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, s: [u32; 3], scale: f
             c.iter_mut().for_each(|v| *v *= f);
         }
     }
-    // diag so far holds the boundary terms; add the coarse couplings.
-    let [cx, cy, cz] = cd;
-    for k in 0..cz {
-        for j in 0..cy {
-            for i in 0..cx {
-                let c = i + cx * (j + cy * k);
-                let mut t = coarse.cx[c] + coarse.cy[c] + coarse.cz[c];
-                if i > 0 {
-                    t += coarse.cx[c - 1];
-                }
-                if j > 0 {
-                    t += coarse.cy[c - cx];
-                }
-                if k > 0 {
-                    t += coarse.cz[c - cx * cy];
-                }
-                coarse.diag[c] = coarse.diag[c] * scale + t;
-            }
-        }
-    }
+    // diag so far holds the boundary terms: scale them, add the couplings.
+    coarse.diag.iter_mut().for_each(|d| *d *= scale);
+    coarse.add_couplings_to_diagonal();
 }
 
 /// coarse = Σ over each agglomerate of `fine` (overwrites `coarse`).

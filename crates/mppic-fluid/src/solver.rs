@@ -453,50 +453,70 @@ impl FaceSet {
         clamped
     }
 
-    /// Outward mass flux (kg/s) through the CV face of node `idx` towards
-    /// direction (`b`, `upper`); `None` for the CV face that is the
-    /// boundary face itself (own axis at a boundary node).
+    /// Outward mass flux (kg/s) through the CV face of node `idx` (at
+    /// `ijk`) of this set, whose axis is `A`, towards direction (`B`,
+    /// `UPPER`); `None` for the CV face that is the boundary face itself
+    /// (own axis at a boundary node). The axes are constants so that `ijk`
+    /// stays in registers: indexed by a run-time axis it went through the
+    /// stack on every entry, and the reload after the store stalled.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn cv_face_flux(
+    fn cv_face_flux<const A: usize, const B: usize, const UPPER: bool>(
         &self,
         idx: usize,
         ijk: [usize; 3],
-        b: usize,
-        upper: bool,
         rho: f64,
         geom: &Geometry,
         phi: &[Vec<f64>; 3],
     ) -> Option<f64> {
-        let a = self.axis;
-        let ia = ijk[a];
-        if b == a {
-            let s = self.strides[a];
-            if upper {
-                let p = &phi[a];
+        let ia = ijk[A];
+        if B == A {
+            let s = self.strides[A];
+            let p = &phi[A];
+            if UPPER {
                 (ia < self.n_axis).then(|| rho * self.area * 0.5 * (p[idx] + p[idx + s]))
             } else {
-                let p = &phi[a];
                 (ia > 0).then(|| -rho * self.area * 0.5 * (p[idx - s] + p[idx]))
             }
         } else {
-            let other_dims = geom.set_dims[b];
-            let other = &phi[b];
-            let c = 3 - a - b;
-            let half_area = 0.5 * geom.spacing[a] * geom.spacing[c];
+            let other_dims = geom.set_dims[B];
+            let other = &phi[B];
+            let c = 3 - A - B;
+            let half_area = 0.5 * geom.spacing[A] * geom.spacing[c];
             let mut sum = 0.0;
             let mut node = ijk;
-            node[b] = if upper { ijk[b] + 1 } else { ijk[b] };
+            node[B] = if UPPER { ijk[B] + 1 } else { ijk[B] };
             if ia > 0 {
-                node[a] = ia - 1;
+                node[A] = ia - 1;
                 sum += other[lin(node, other_dims)];
             }
             if ia < self.n_axis {
-                node[a] = ia;
+                node[A] = ia;
                 sum += other[lin(node, other_dims)];
             }
             let m = rho * half_area * sum;
-            Some(if upper { m } else { -m })
+            Some(if UPPER { m } else { -m })
+        }
+    }
+
+    /// [`FaceSet::cv_face_flux`] towards the direction `dir` of a stored
+    /// entry (2·axis + upper; not [`DIAG`]).
+    #[inline(always)]
+    fn cv_face_flux_towards<const A: usize>(
+        &self,
+        idx: usize,
+        ijk: [usize; 3],
+        dir: u8,
+        rho: f64,
+        geom: &Geometry,
+        phi: &[Vec<f64>; 3],
+    ) -> Option<f64> {
+        match dir {
+            0 => self.cv_face_flux::<A, 0, false>(idx, ijk, rho, geom, phi),
+            1 => self.cv_face_flux::<A, 0, true>(idx, ijk, rho, geom, phi),
+            2 => self.cv_face_flux::<A, 1, false>(idx, ijk, rho, geom, phi),
+            3 => self.cv_face_flux::<A, 1, true>(idx, ijk, rho, geom, phi),
+            4 => self.cv_face_flux::<A, 2, false>(idx, ijk, rho, geom, phi),
+            _ => self.cv_face_flux::<A, 2, true>(idx, ijk, rho, geom, phi),
         }
     }
 }
@@ -1155,7 +1175,26 @@ impl FaceSet {
         phi: &[Vec<f64>; 3],
     ) {
         self.fresh_scale = None;
-        let a = self.axis;
+        match self.axis {
+            0 => self.assemble_momentum_on::<0>(cv, u_old, g, dt, rho, geom, phi),
+            1 => self.assemble_momentum_on::<1>(cv, u_old, g, dt, rho, geom, phi),
+            _ => self.assemble_momentum_on::<2>(cv, u_old, g, dt, rho, geom, phi),
+        }
+    }
+
+    /// [`FaceSet::assemble_momentum`] on the set of axis `A`.
+    #[allow(clippy::too_many_arguments)]
+    fn assemble_momentum_on<const A: usize>(
+        &mut self,
+        cv: &CouplingView<'_>,
+        u_old: &[f64],
+        g: f64,
+        dt: f64,
+        rho: f64,
+        geom: &Geometry,
+        phi: &[Vec<f64>; 3],
+    ) {
+        let a = A;
         let dims = self.dims;
         // Rows in storage order, their (i, j, k) from the loops rather than
         // divided out of the index.
@@ -1185,10 +1224,8 @@ impl FaceSet {
                     diag_pos = pos;
                     continue;
                 }
-                let b = (dir / 2) as usize;
-                let upper = dir % 2 == 1;
                 let m = self
-                    .cv_face_flux(idx, ijk, b, upper, rho, geom, phi)
+                    .cv_face_flux_towards::<A>(idx, ijk, dir, rho, geom, phi)
                     .unwrap_or(0.0);
                 // Upwind (Eq. 45): an inflow face couples to the neighbour.
                 let a_nb = (-m).max(0.0);
@@ -1205,13 +1242,17 @@ impl FaceSet {
                 if b == a {
                     continue;
                 }
-                if ijk[b] + 1 == self.dims[b] {
-                    if let Some(m) = self.cv_face_flux(idx, ijk, b, true, rho, geom, phi) {
+                if ijk[b] + 1 == dims[b] {
+                    if let Some(m) =
+                        self.cv_face_flux_towards::<A>(idx, ijk, 2 * b as u8 + 1, rho, geom, phi)
+                    {
                         a_p += (-m).max(0.0);
                     }
                 }
                 if ijk[b] == 0 {
-                    if let Some(m) = self.cv_face_flux(idx, ijk, b, false, rho, geom, phi) {
+                    if let Some(m) =
+                        self.cv_face_flux_towards::<A>(idx, ijk, 2 * b as u8, rho, geom, phi)
+                    {
                         a_p += (-m).max(0.0);
                     }
                 }

@@ -885,24 +885,6 @@ where
     }
 }
 
-/// max over `0..n` of `f(range)` evaluated on fixed chunks (max is exact, so
-/// the result does not depend on the split).
-pub(crate) fn chunked_max<F>(n: usize, f: F) -> f64
-where
-    F: Fn(std::ops::Range<usize>) -> f64 + Sync,
-{
-    let range = |c: usize| c * CHUNK..((c + 1) * CHUNK).min(n);
-    let chunks = n.div_ceil(CHUNK);
-    if n < PAR_MIN {
-        (0..chunks).map(|c| f(range(c))).fold(0.0, f64::max)
-    } else {
-        (0..chunks)
-            .into_par_iter()
-            .map(|c| f(range(c)))
-            .reduce(|| 0.0, f64::max)
-    }
-}
-
 /// x += α p, r −= α q; returns r·r (the chunked [`dot`] of the new r).
 fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f64) -> f64 {
     let n = r.len();
@@ -1515,7 +1497,7 @@ mod tests {
     }
 
     /// A loop's write fused with its reductions gives the bits of the
-    /// separate passes (`dot`, `chunked_max`), below and above the length
+    /// separate passes (`dot`, a fold of max |y|), below and above the length
     /// where the chunks run in parallel, on one and on two threads.
     #[test]
     fn fused_reductions_are_the_separate_passes_bit_for_bit() {
@@ -1529,7 +1511,7 @@ mod tests {
             // Separate passes: y = a − 0.3 b, then y·b and max |y|.
             let y: Vec<f64> = a.iter().zip(&b).map(|(a, b)| a - 0.3 * b).collect();
             let want_dot = dot(&y, &b);
-            let want_max = chunked_max(n, |r| y[r].iter().fold(0.0f64, |m, v| m.max(v.abs())));
+            let want_max = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             for threads in [1, 2] {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)

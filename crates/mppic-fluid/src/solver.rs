@@ -5,8 +5,8 @@ use faer::sparse::{SparseRowMat, SymbolicSparseRowMat};
 use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Side};
 
 use crate::pressure::{
-    chunked_max, dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut,
-    PressureSystem, Reduce, SolveOutcome,
+    dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut, PressureSystem, Reduce,
+    SolveOutcome,
 };
 use crate::{
     Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, PackedCoupling,
@@ -195,11 +195,11 @@ struct FaceSet {
     work: [Vec<f64>; MOMENTUM_WORK],
     /// Per-chunk partial sums of the fused reductions in BiCGSTAB.
     partials: Vec<f64>,
-    /// The momentum scale of [`FaceSet::residual`], when `grad`, `rhs` and
-    /// `work[0]` (= rhs − A u) are still those of the current u and p: the
-    /// next outer iteration's momentum solve starts from them instead of
-    /// computing the same again. `None` once u, p or the matrix change.
-    fresh_scale: Option<f64>,
+    /// What [`FaceSet::residual`] found while `grad`, `rhs` and `work[0]`
+    /// (= rhs − A u) are still those of the current u and p: the next
+    /// momentum solve starts from them instead of computing the same again.
+    /// `None` once u, p or the matrix change.
+    fresh: Option<FreshResidual>,
     /// Diagonal coefficient a_P (kg/s).
     a_p: Vec<f64>,
     /// Momentum matrix in compressed rows, structure fixed at
@@ -403,7 +403,7 @@ impl FaceSet {
             grad: vec![0.0; n],
             work: std::array::from_fn(|_| vec![0.0; n]),
             partials: Vec::new(),
-            fresh_scale: None,
+            fresh: None,
             a_p: vec![1.0; n],
             row_ptr,
             values: vec![0.0; nnz],
@@ -519,6 +519,19 @@ impl FaceSet {
             _ => self.cv_face_flux::<A, 2, true>(idx, ijk, rho, geom, phi),
         }
     }
+}
+
+/// What a residual check leaves for the momentum solve that follows it
+/// from the same u and p ([`FaceSet::residual`]).
+#[derive(Debug, Clone, Copy)]
+struct FreshResidual {
+    /// The scale of the momentum terms (N).
+    scale: f64,
+    /// max |rhs − A u| over every node (N).
+    max_residual: f64,
+    /// max |rhs − A u| over the unknown nodes (N): the outer residual's
+    /// numerator.
+    max_unknown_residual: f64,
 }
 
 /// Grid geometry needed for the cross-set fluxes.
@@ -764,12 +777,13 @@ impl FluidSolver {
             let pressure = state.pressure.as_slice();
             let solved = each_component(&mut self.sets, &mut state.velocity, |set, u| {
                 // After the first outer iteration the last residual check
-                // already built ∇p and the right-hand side for this u and p.
-                if set.fresh_scale.is_none() {
-                    set.pressure_gradient(pressure);
-                    set.build_rhs(u, blend);
-                }
-                set.solve_momentum(u, momentum_control)
+                // already built ∇p, the right-hand side and the residual for
+                // this u and p.
+                let fresh = match set.fresh {
+                    Some(fresh) => fresh,
+                    None => set.residual(pressure, u, blend),
+                };
+                set.solve_momentum(u, fresh, momentum_control)
             });
             for (a, (it, ok)) in solved.into_iter().enumerate() {
                 report.momentum_iterations[a] += it;
@@ -808,13 +822,11 @@ impl FluidSolver {
             let mut den = 0.0f64;
             let pressure = state.pressure.as_slice();
             let residuals = each_component(&mut self.sets, &mut state.velocity, |set, u| {
-                set.pressure_gradient(pressure);
-                set.build_rhs(u, blend);
-                set.residual(u)
+                set.residual(pressure, u, blend)
             });
-            for (n, d) in residuals {
-                num = num.max(n);
-                den = den.max(d);
+            for fresh in residuals {
+                num = num.max(fresh.max_unknown_residual);
+                den = den.max(fresh.scale);
             }
             report.momentum_residual = if den > 0.0 { num / den } else { 0.0 };
             if !report.momentum_residual.is_finite() {
@@ -833,11 +845,9 @@ impl FluidSolver {
         self.particle_divergence(&views, state);
         let scale = dt / self.cell_volume;
         report.continuity_residual = self.div.iter().fold(0.0f64, |m, d| m.max(d.abs())) * scale;
-        let pressure = state.pressure.as_slice();
-        each_set(&mut self.sets, |_, set| {
-            set.pressure_gradient(pressure);
-            set.extrapolate_gradient();
-        });
+        // Every way out of the loop above ends with the outer residual, whose
+        // pass left ∇p of the final pressure in each set's `grad`.
+        each_set(&mut self.sets, |_, set| set.extrapolate_gradient());
         for a in 0..3 {
             let set = &self.sets[a];
             let (g, _) = state
@@ -1174,7 +1184,7 @@ impl FaceSet {
         geom: &Geometry,
         phi: &[Vec<f64>; 3],
     ) {
-        self.fresh_scale = None;
+        self.fresh = None;
         match self.axis {
             0 => self.assemble_momentum_on::<0>(cv, u_old, g, dt, rho, geom, phi),
             1 => self.assemble_momentum_on::<1>(cv, u_old, g, dt, rho, geom, phi),
@@ -1285,26 +1295,34 @@ impl FaceSet {
     /// ∇p on the unknown nodes from cell pressures and boundary pressures.
     fn pressure_gradient(&mut self, p: &[f64]) {
         let inv_h = 1.0 / self.h;
-        let (kind, cells, table) = (&self.kind, &self.cells, &self.boundary);
-        for_chunks_mut(&mut self.grad, |o, gc| {
+        let mut grad = std::mem::take(&mut self.grad);
+        let this = &*self;
+        for_chunks_mut(&mut grad, |o, gc| {
             for (t, g) in gc.iter_mut().enumerate() {
-                let idx = o + t;
-                let [lo, up] = cells[idx];
-                let (lo, up) = (lo as usize, up as usize);
-                *g = match kind[idx] {
-                    NodeKind::Fixed => 0.0,
-                    NodeKind::Interior => (p[up] - p[lo]) * inv_h,
-                    NodeKind::Pressure => {
-                        let pb = table.of(idx).value;
-                        if lo == NO_CELL as usize {
-                            (p[up] - pb) * 2.0 * inv_h
-                        } else {
-                            (pb - p[lo]) * 2.0 * inv_h
-                        }
-                    }
-                };
+                *g = this.gradient_at(p, o + t, inv_h);
             }
         });
+        self.grad = grad;
+    }
+
+    /// ∇p at node `idx` (Pa/m): the difference of its two cells over h, or
+    /// of its cell and the boundary pressure over h/2; 0 on fixed nodes.
+    #[inline(always)]
+    fn gradient_at(&self, p: &[f64], idx: usize, inv_h: f64) -> f64 {
+        let [lo, up] = self.cells[idx];
+        let (lo, up) = (lo as usize, up as usize);
+        match self.kind[idx] {
+            NodeKind::Fixed => 0.0,
+            NodeKind::Interior => (p[up] - p[lo]) * inv_h,
+            NodeKind::Pressure => {
+                let pb = self.boundary.of(idx).value;
+                if lo == NO_CELL as usize {
+                    (p[up] - pb) * 2.0 * inv_h
+                } else {
+                    (pb - p[lo]) * 2.0 * inv_h
+                }
+            }
+        }
     }
 
     /// Fixed nodes take the gradient of the first interior face along the
@@ -1326,35 +1344,28 @@ impl FaceSet {
         }
     }
 
-    /// Right-hand side with the current pressure gradient and the deferred
-    /// central-difference correction evaluated at `u`.
-    fn build_rhs(&mut self, u: &[f64], blend: f64) {
-        let mut rhs = std::mem::take(&mut self.rhs);
-        let this = &*self;
-        for_chunks_mut(&mut rhs, |o, rc| {
-            for (t, out) in rc.iter_mut().enumerate() {
-                let idx = o + t;
-                if this.kind[idx] == NodeKind::Fixed {
-                    *out = u[idx];
-                    continue;
+    /// The right-hand side of node `idx` with the pressure gradient `grad`
+    /// there and the deferred central-difference correction evaluated at
+    /// `u`; a fixed node's own velocity.
+    #[inline(always)]
+    fn rhs_at(&self, u: &[f64], idx: usize, grad: f64, blend: f64) -> f64 {
+        if self.kind[idx] == NodeKind::Fixed {
+            return u[idx];
+        }
+        let mut r = self.base_rhs[idx] - self.c[idx] * grad;
+        if blend > 0.0 {
+            let mut dc = 0.0;
+            let up = u[idx];
+            let entries = self.row_ptr[idx] as usize..self.row_ptr[idx + 1] as usize;
+            for (pos, &dir) in entries.zip(row_dirs(self.row_mask[idx])) {
+                if dir != DIAG {
+                    let nb = column(&self.column_offsets, idx, dir);
+                    dc += self.entry_flux[pos] * (u[nb] - up);
                 }
-                let mut r = this.base_rhs[idx] - this.c[idx] * this.grad[idx];
-                if blend > 0.0 {
-                    let mut dc = 0.0;
-                    let up = u[idx];
-                    let entries = this.row_ptr[idx] as usize..this.row_ptr[idx + 1] as usize;
-                    for (pos, &dir) in entries.zip(row_dirs(this.row_mask[idx])) {
-                        if dir != DIAG {
-                            let nb = column(&this.column_offsets, idx, dir);
-                            dc += this.entry_flux[pos] * (u[nb] - up);
-                        }
-                    }
-                    r -= 0.5 * blend * dc;
-                }
-                *out = r;
             }
-        });
-        self.rhs = rhs;
+            r -= 0.5 * blend * dc;
+        }
+        r
     }
 
     /// Rows `off..off + y.len()` of y = A x with the momentum matrix, each
@@ -1399,9 +1410,16 @@ impl FaceSet {
 
     /// BiCGSTAB with a Jacobi preconditioner on the momentum system,
     /// stopping on max |r| ≤ rel · scale (the outer residual's measure) or
-    /// ≤ abs. Returns (iterations, converged).
-    fn solve_momentum(&mut self, u: &mut [f64], control: &crate::SolverControl) -> (usize, bool) {
-        let fresh = self.fresh_scale.take();
+    /// ≤ abs. Starts from the residual `fresh` that [`FaceSet::residual`]
+    /// left in `work[0]` for this u and p. Returns (iterations, converged).
+    fn solve_momentum(
+        &mut self,
+        u: &mut [f64],
+        fresh: FreshResidual,
+        control: &crate::SolverControl,
+    ) -> (usize, bool) {
+        // u changes here: the residual is no longer that of u.
+        self.fresh = None;
         let mut w = std::mem::take(&mut self.work);
         let mut partials = std::mem::take(&mut self.partials);
         // Six vectors: s = r − α v is formed in r (r is not read again
@@ -1410,17 +1428,8 @@ impl FaceSet {
         // once u has taken α y, before z is formed). The arithmetic is that
         // of the textbook eight-vector form, value for value.
         let [r, rhat, p, v, yz, t] = &mut w;
-        let (mut res, scale) = match fresh {
-            // r = rhs − A u is already in r from the last residual check.
-            Some(scale) => (
-                chunked_max(r.len(), |c| r[c].iter().fold(0.0f64, |m, v| m.max(v.abs()))),
-                scale,
-            ),
-            None => {
-                let [all, _, scale] = self.residual_pass(u, r, &mut partials);
-                (all, scale)
-            }
-        };
+        // r = rhs − A u is already in r from the residual check.
+        let (mut res, scale) = (fresh.max_residual, fresh.scale);
         let target = (control.relative_tolerance * scale).max(control.absolute_tolerance);
         let a_p = &self.a_p;
         let mut it = 0;
@@ -1589,40 +1598,66 @@ impl FaceSet {
         self.work = w;
     }
 
-    /// (max |r|, scale) of the momentum residual at `u`.
+    /// The momentum residual at `u` and pressure `p`.
     ///
-    /// Leaves rhs − A u in `work[0]` and the scale in `fresh_scale`, which
-    /// are what the next outer iteration's [`FaceSet::solve_momentum`] would
-    /// compute first from the same u and p.
-    fn residual(&mut self, u: &[f64]) -> (f64, f64) {
+    /// One pass builds ∇p in `grad`, the right-hand side in `rhs` and
+    /// rhs − A u in `work[0]`, and leaves in `fresh` what the next
+    /// [`FaceSet::solve_momentum`] from the same u and p starts from.
+    fn residual(&mut self, p: &[f64], u: &[f64], blend: f64) -> FreshResidual {
         let mut w = std::mem::take(&mut self.work);
+        let mut grad = std::mem::take(&mut self.grad);
+        let mut rhs = std::mem::take(&mut self.rhs);
         let mut partials = std::mem::take(&mut self.partials);
-        let [_, num, scale] = self.residual_pass(u, &mut w[0], &mut partials);
+        let [all, num, scale] =
+            self.residual_pass(p, u, blend, [&mut grad, &mut rhs, &mut w[0]], &mut partials);
         self.partials = partials;
+        self.rhs = rhs;
+        self.grad = grad;
         self.work = w;
-        self.fresh_scale = Some(scale);
-        (num, scale)
+        let fresh = FreshResidual {
+            scale,
+            max_residual: all,
+            max_unknown_residual: num,
+        };
+        self.fresh = Some(fresh);
+        fresh
     }
 
-    /// r = rhs − A u in one pass, with max |r| over every node, max |r|
-    /// over the unknown nodes, and the scale of the momentum terms, max over
-    /// the unknown nodes of |b| + |c ∇p| + a_P |u| (N).
-    fn residual_pass(&self, u: &[f64], r: &mut [f64], partials: &mut Vec<f64>) -> [f64; 3] {
+    /// ∇p, the right-hand side and r = rhs − A u in one pass (into
+    /// `[grad, rhs, r]`), with max |r| over every node, max |r| over the
+    /// unknown nodes, and the scale of the momentum terms, max over the
+    /// unknown nodes of |b| + |c ∇p| + a_P |u| (N). Each node's values are
+    /// those of [`FaceSet::pressure_gradient`], [`FaceSet::rhs_at`] and the
+    /// matrix row, computed while its row is at hand.
+    fn residual_pass(
+        &self,
+        p: &[f64],
+        u: &[f64],
+        blend: f64,
+        out: [&mut [f64]; 3],
+        partials: &mut Vec<f64>,
+    ) -> [f64; 3] {
+        let inv_h = 1.0 / self.h;
         reduce_chunks_mut(
-            [r],
+            out,
             partials,
             [Reduce::Max, Reduce::Max, Reduce::Max],
-            |o, [rc]| {
+            |o, [gc, bc, rc]| {
                 let (mut all, mut m, mut den) = (0.0f64, 0.0f64, 0.0f64);
-                for (t, ri) in rc.iter_mut().enumerate() {
+                for t in 0..rc.len() {
                     let idx = o + t;
-                    *ri = self.rhs[idx] - self.row_times(u, idx);
+                    let grad = self.gradient_at(p, idx, inv_h);
+                    gc[t] = grad;
+                    let rhs = self.rhs_at(u, idx, grad, blend);
+                    bc[t] = rhs;
+                    let ri = rhs - self.row_times(u, idx);
+                    rc[t] = ri;
                     all = all.max(ri.abs());
                     if self.kind[idx] != NodeKind::Fixed {
                         m = m.max(ri.abs());
                         den = den.max(
                             self.base_rhs[idx].abs()
-                                + (self.c[idx] * self.grad[idx]).abs()
+                                + (self.c[idx] * grad).abs()
                                 + (self.a_p[idx] * u[idx]).abs(),
                         );
                     }

@@ -841,8 +841,7 @@ impl FluidSolver {
             }
         }
         // Final continuity and the pressure gradient on every face.
-        self.divergence(&views, state);
-        self.particle_divergence(&views, state);
+        self.divergences(&views, state);
         let scale = dt / self.cell_volume;
         report.continuity_residual = self.div.iter().fold(0.0f64, |m, d| m.max(d.abs())) * scale;
         // Every way out of the loop above ends with the outer residual, whose
@@ -962,26 +961,23 @@ impl FluidSolver {
             &self.sets,
             views,
             state,
-            &mut self.div,
-            FaceSet::mixture_flow,
+            [&mut self.div],
+            |set, idx, u, cv, inv_h| [set.flows(idx, u, cv, inv_h)[0]],
         );
     }
 
-    /// Particle volume flow out of every cell (m³/s) into
-    /// `self.particle_div`: the particle part of the face flux of
+    /// [`FluidSolver::divergence`], and the particle volume flow out of
+    /// every cell (m³/s) into `self.particle_div`, in one pass over the
+    /// faces: the particle part of the face flux of
     /// `../shared/FORMULATION.md`, q + δ u_f − e ∇p, with the current
-    /// velocities and gradients. Fixed faces (walls, velocity inlets) carry
-    /// no particle flux.
-    fn particle_divergence(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
+    /// velocities and gradients ([`FaceSet::flows`]).
+    fn divergences(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
         outflow(
             &self.sets,
             views,
             state,
-            &mut self.particle_div,
-            |set, idx, u, cv, inv_h| match set.kind[idx] {
-                NodeKind::Fixed => 0.0,
-                _ => set.particle_flow(idx, u, cv, inv_h),
-            },
+            [&mut self.div, &mut self.particle_div],
+            FaceSet::flows,
         );
     }
 
@@ -1120,17 +1116,19 @@ fn correction_control(
     }
 }
 
-/// Volume flow out of every cell (m³/s) into `out`: `flow` through each node
-/// of the three face sets (along +axis), out of the cell below the node and
-/// into the cell above it.
-fn outflow(
+/// Volume flows out of every cell (m³/s) into `outs`: the flows `flow`
+/// gives through each node of the three face sets (along +axis), out of the
+/// cell below the node and into the cell above it.
+fn outflow<const N: usize>(
     sets: &[FaceSet; 3],
     views: &[CouplingView<'_>; 3],
     state: &FluidState,
-    out: &mut [f64],
-    flow: impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> f64,
+    mut outs: [&mut [f64]; N],
+    flow: impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> [f64; N],
 ) {
-    out.fill(0.0);
+    for out in outs.iter_mut() {
+        out.fill(0.0);
+    }
     for a in 0..3 {
         let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
         let set = &sets[a];
@@ -1139,30 +1137,37 @@ fn outflow(
         for idx in 0..set.len() {
             let q = flow(set, idx, u[idx], cv, inv_h);
             let [lo, up] = set.cells[idx];
-            if lo != NO_CELL {
-                out[lo as usize] += q;
-            }
-            if up != NO_CELL {
-                out[up as usize] -= q;
+            for (out, q) in outs.iter_mut().zip(q) {
+                if lo != NO_CELL {
+                    out[lo as usize] += q;
+                }
+                if up != NO_CELL {
+                    out[up as usize] -= q;
+                }
             }
         }
     }
 }
 
 impl FaceSet {
-    /// Mixture volume flow (m³/s) along +axis through node `idx`.
-    #[inline]
-    fn mixture_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {
+    /// The mixture and the particle volume flows (m³/s) along +axis through
+    /// node `idx`. Fixed faces (walls, velocity inlets) carry their fixed
+    /// flow and no particle flux.
+    #[inline(always)]
+    fn flows(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> [f64; 2] {
         match self.kind[idx] {
-            NodeKind::Fixed => self.boundary.of(idx).value,
+            NodeKind::Fixed => [self.boundary.of(idx).value, 0.0],
             _ => {
-                self.area * self.open(idx) * self.theta[idx] * u
-                    + self.particle_flow(idx, u, cv, inv_h)
+                let particle = self.particle_flow(idx, u, cv, inv_h);
+                [
+                    self.area * self.open(idx) * self.theta[idx] * u + particle,
+                    particle,
+                ]
             }
         }
     }
 
-    /// The particle part of [`FaceSet::mixture_flow`] at a non-fixed node
+    /// The particle part of [`FaceSet::flows`] at a non-fixed node
     /// (m³/s): (q + δ u − e ∇p)/h with the sums of the coupling.
     #[inline]
     fn particle_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {

@@ -1551,23 +1551,31 @@ impl FaceSet {
         let inv_h = 1.0 / self.h;
         for_chunks_mut(u, |o, uc| {
             for (t, ui) in uc.iter_mut().enumerate() {
-                let idx = o + t;
-                let [lo, up] = self.cells[idx];
-                let (lo, up) = (lo as usize, up as usize);
-                let g = match self.kind[idx] {
-                    NodeKind::Fixed => continue,
-                    NodeKind::Interior => (p_corr[up] - p_corr[lo]) * inv_h,
-                    NodeKind::Pressure => {
-                        if lo == NO_CELL as usize {
-                            p_corr[up] * 2.0 * inv_h
-                        } else {
-                            -p_corr[lo] * 2.0 * inv_h
-                        }
-                    }
-                };
-                *ui -= self.d(idx) * g;
+                if let Some(c) = self.correction_at(p_corr, o + t, inv_h) {
+                    *ui -= c;
+                }
             }
         });
+    }
+
+    /// d ∇p′ at node `idx` (m/s), what [`FaceSet::correct`] takes from its
+    /// velocity; `None` on fixed nodes.
+    #[inline(always)]
+    fn correction_at(&self, p_corr: &[f64], idx: usize, inv_h: f64) -> Option<f64> {
+        let [lo, up] = self.cells[idx];
+        let (lo, up) = (lo as usize, up as usize);
+        let g = match self.kind[idx] {
+            NodeKind::Fixed => return None,
+            NodeKind::Interior => (p_corr[up] - p_corr[lo]) * inv_h,
+            NodeKind::Pressure => {
+                if lo == NO_CELL as usize {
+                    p_corr[up] * 2.0 * inv_h
+                } else {
+                    -p_corr[lo] * 2.0 * inv_h
+                }
+            }
+        };
+        Some(self.d(idx) * g)
     }
 
     /// PISO's second velocity corrector (Issa 1986) on this face set.
@@ -1586,8 +1594,18 @@ impl FaceSet {
         let mut w = std::mem::take(&mut self.work);
         {
             let [first, ..] = &mut w;
-            first.fill(0.0);
-            self.correct(first, p_corr);
+            // u′ = −d ∇p′ (written as 0 − d ∇p′, the value `correct` gives
+            // a zero vector), 0 on fixed nodes.
+            let inv_h = 1.0 / self.h;
+            let this = &*self;
+            for_chunks_mut(first, |o, dc| {
+                for (t, du) in dc.iter_mut().enumerate() {
+                    *du = match this.correction_at(p_corr, o + t, inv_h) {
+                        Some(c) => 0.0 - c,
+                        None => 0.0,
+                    };
+                }
+            });
             // (A u')_row where it is used: no vector of A u' is stored.
             let du = &*first;
             let this = &*self;

@@ -129,13 +129,17 @@ impl Stencil {
             x.len() == n && b.len() == n && r.len() == n,
             "stencil residual: length mismatch"
         );
+        self.for_rows(r, |rr, j, k| self.residual_row(x, b, rr, j, k));
+    }
+
+    /// Row (j, k) of `b − A x` into `r` (one x row long).
+    #[inline(always)]
+    fn residual_row(&self, x: &[f64], b: &[f64], r: &mut [f64], j: usize, k: usize) {
         let [nx, ny, _] = self.dims;
-        self.for_rows(r, |rr, j, k| {
-            self.apply_row(x, rr, j, k);
-            for (ri, bi) in rr.iter_mut().zip(&b[nx * (j + ny * k)..]) {
-                *ri = bi - *ri;
-            }
-        });
+        self.apply_row(x, r, j, k);
+        for (ri, bi) in r.iter_mut().zip(&b[nx * (j + ny * k)..]) {
+            *ri = bi - *ri;
+        }
     }
 
     /// `row(y_row, j, k)` on every x row of a cell vector `y`, the planes in
@@ -849,8 +853,15 @@ impl Multigrid {
             let fine = &mut head[l];
             let coarse = &mut tail[0];
             let op = if l == 0 { finest } else { &fine.op };
-            op.residual(&fine.x, &fine.b, &mut fine.r);
-            aggregate_sum(fine.dims, &fine.r, coarse.shift, coarse.dims, &mut coarse.b);
+            restrict_residual(
+                op,
+                &fine.x,
+                &fine.b,
+                &mut fine.r,
+                coarse.shift,
+                coarse.dims,
+                &mut coarse.b,
+            );
         }
         self.cycle(l + 1, finest);
         {
@@ -1095,35 +1106,75 @@ fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, s: [u32; 3], scale: f
     coarse.add_couplings_to_diagonal();
 }
 
+/// The longest x row whose residual [`restrict_residual`] keeps on the
+/// stack (4 KB); longer rows go through the level's residual vector.
+const STACK_ROW: usize = 512;
+
+/// coarse = R (b − A x), R the sum over each agglomerate: each fine x row's
+/// residual is formed in a row buffer on the stack and added to its coarse
+/// row at once, so the fine residual is neither stored nor read back. The
+/// bits of [`Stencil::residual`] into `r` followed by [`aggregate_sum`],
+/// which this falls back to (using `r`) for rows longer than
+/// [`STACK_ROW`].
+fn restrict_residual(
+    op: &Stencil,
+    x: &[f64],
+    b: &[f64],
+    r: &mut [f64],
+    s: [u32; 3],
+    cd: [usize; 3],
+    coarse: &mut [f64],
+) {
+    let [nx, ny, _] = op.dims;
+    if nx > STACK_ROW {
+        op.residual(x, b, r);
+        aggregate_sum(op.dims, r, s, cd, coarse);
+        return;
+    }
+    for_coarse_planes(op.dims, s, cd, coarse, x.len(), |cp, k| {
+        let mut row = [0.0f64; STACK_ROW];
+        let row = &mut row[..nx];
+        for j in 0..ny {
+            op.residual_row(x, b, row, j, k);
+            add_to_coarse_row(&mut cp[cd[0] * (j >> s[1])..][..cd[0]], row, s[0]);
+        }
+    });
+}
+
 /// coarse = Σ over each agglomerate of `fine` (overwrites `coarse`).
 fn aggregate_sum(fd: [usize; 3], fine: &[f64], s: [u32; 3], cd: [usize; 3], coarse: &mut [f64]) {
-    let [nx, ny, nz] = fd;
+    let [nx, ny, _] = fd;
+    for_coarse_planes(fd, s, cd, coarse, fine.len(), |cp, k| {
+        for j in 0..ny {
+            let frow = &fine[nx * (j + ny * k)..][..nx];
+            add_to_coarse_row(&mut cp[cd[0] * (j >> s[1])..][..cd[0]], frow, s[0]);
+        }
+    });
+}
+
+/// `fine_plane(coarse_plane, k)` for every fine plane k of every coarse
+/// plane, the coarse plane zeroed first and its fine planes in order; the
+/// coarse planes in parallel when the fine level has `fine_len` ≥
+/// [`PAR_MIN`] cells.
+fn for_coarse_planes(
+    fd: [usize; 3],
+    s: [u32; 3],
+    cd: [usize; 3],
+    coarse: &mut [f64],
+    fine_len: usize,
+    fine_plane: impl Fn(&mut [f64], usize) + Sync,
+) {
+    let nz = fd[2];
     let csz = cd[0] * cd[1];
     let plane = |kc: usize, cp: &mut [f64]| {
         cp.fill(0.0);
         let k0 = kc << s[2];
         let k1 = ((kc + 1) << s[2]).min(nz);
         for k in k0..k1 {
-            for j in 0..ny {
-                let crow = &mut cp[cd[0] * (j >> s[1])..][..cd[0]];
-                let frow = &fine[nx * (j + ny * k)..][..nx];
-                if s[0] == 1 {
-                    let mut pairs = frow.chunks_exact(2);
-                    for (c, f) in crow.iter_mut().zip(&mut pairs) {
-                        *c += f[0] + f[1];
-                    }
-                    if let [last] = pairs.remainder() {
-                        crow[cd[0] - 1] += last;
-                    }
-                } else {
-                    for (c, f) in crow.iter_mut().zip(frow) {
-                        *c += f;
-                    }
-                }
-            }
+            fine_plane(cp, k);
         }
     };
-    if fine.len() >= PAR_MIN {
+    if fine_len >= PAR_MIN {
         coarse
             .par_chunks_mut(csz)
             .enumerate()
@@ -1131,6 +1182,26 @@ fn aggregate_sum(fd: [usize; 3], fine: &[f64], s: [u32; 3], cd: [usize; 3], coar
     } else {
         for (kc, cp) in coarse.chunks_mut(csz).enumerate() {
             plane(kc, cp);
+        }
+    }
+}
+
+/// Adds a fine x row to its coarse row: pairs when the level halves x
+/// (`shift_x` = 1; an odd last cell alone), else cell by cell.
+#[inline(always)]
+fn add_to_coarse_row(crow: &mut [f64], frow: &[f64], shift_x: u32) {
+    if shift_x == 1 {
+        let mut pairs = frow.chunks_exact(2);
+        for (c, f) in crow.iter_mut().zip(&mut pairs) {
+            *c += f[0] + f[1];
+        }
+        if let [last] = pairs.remainder() {
+            let n = crow.len();
+            crow[n - 1] += last;
+        }
+    } else {
+        for (c, f) in crow.iter_mut().zip(frow) {
+            *c += f;
         }
     }
 }
@@ -1636,6 +1707,77 @@ mod tests {
                         want[c]
                     );
                 }
+            }
+        }
+    }
+
+    /// The fused restriction of the residual gives the bits of the residual
+    /// followed by the agglomerate sum, for full and semi-coarsening, odd and
+    /// even counts, rows on the stack and rows too long for it, on one and
+    /// two threads (the last grid is long enough for its planes to run in
+    /// parallel); and both are the plain sums of b − A x over each
+    /// agglomerate.
+    #[test]
+    fn restricted_residual_is_the_residual_then_the_sum() {
+        let spread = |i: usize, salt: usize, lo: f64| {
+            lo + ((i * 2654435761 + salt * 40503) % 10007) as f64 / 10007.0
+        };
+        let cases = [
+            ([7, 6, 5], [1, 1, 1], 1),
+            ([8, 5, 6], [0, 1, 1], 1),
+            ([STACK_ROW + 3, 3, 4], [1, 0, 1], 1),
+            ([33, 34, 30], [1, 1, 1], 2),
+        ];
+        for (dims, shift, threads) in cases {
+            let [nx, ny, nz] = dims;
+            let n = nx * ny * nz;
+            let mut op = Stencil::zeros(dims);
+            for c in 0..n {
+                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+                op.cx[c] = if i + 1 < nx { spread(c, 1, 0.5) } else { 0.0 };
+                op.cy[c] = if j + 1 < ny { spread(c, 2, 0.5) } else { 0.0 };
+                op.cz[c] = if k + 1 < nz { spread(c, 3, 0.5) } else { 0.0 };
+                op.diag[c] = spread(c, 4, 0.1);
+            }
+            op.add_couplings_to_diagonal();
+            let x: Vec<f64> = (0..n).map(|c| spread(c, 5, -0.5)).collect();
+            let b: Vec<f64> = (0..n).map(|c| spread(c, 6, -0.5)).collect();
+            let cd: [usize; 3] = std::array::from_fn(|a| dims[a].div_ceil(1 << shift[a]));
+            let nc = cd.iter().product::<usize>();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (mut r, mut want) = (vec![0.0; n], vec![0.0; nc]);
+            pool.install(|| {
+                op.residual(&x, &b, &mut r);
+                aggregate_sum(dims, &r, shift, cd, &mut want);
+            });
+            let (mut scratch, mut got) = (vec![0.0; n], vec![f64::NAN; nc]);
+            pool.install(|| restrict_residual(&op, &x, &b, &mut scratch, shift, cd, &mut got));
+            for c in 0..nc {
+                assert_eq!(
+                    got[c].to_bits(),
+                    want[c].to_bits(),
+                    "{dims:?} shift {shift:?} on {threads} threads: coarse cell {c}"
+                );
+            }
+            // The plain sums, cell by cell.
+            let mut ax = vec![0.0; n];
+            op.apply(&x, &mut ax);
+            let mut plain = vec![0.0; nc];
+            for c in 0..n {
+                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+                let coarse = (i >> shift[0]) + cd[0] * ((j >> shift[1]) + cd[1] * (k >> shift[2]));
+                plain[coarse] += b[c] - ax[c];
+            }
+            for c in 0..nc {
+                assert!(
+                    (got[c] - plain[c]).abs() <= 1e-12 * (1.0 + plain[c].abs()),
+                    "{dims:?} shift {shift:?}: coarse cell {c} {} against {}",
+                    got[c],
+                    plain[c]
+                );
             }
         }
     }

@@ -896,6 +896,63 @@ where
     }
 }
 
+/// The conjugate-gradient direction and its product: p = z + β p (p = z
+/// for `beta` `None`), q = A p, and returns p·q, the chunked [`dot`].
+///
+/// On one thread (or below [`PAR_MIN`]) in one pass over the planes: plane
+/// k + 1 of p is updated before the rows of plane k of q, which read p on
+/// planes k − 1 to k + 1, and each chunk's p·q is taken as soon as its q is
+/// complete, while both are in cache. Otherwise the three passes, the
+/// planes and chunks in parallel. Each value is the same either way, and
+/// the chunks are summed in order, so the bits do not depend on the path.
+fn direction_and_product(
+    op: &Stencil,
+    z: &[f64],
+    beta: Option<f64>,
+    p: &mut [f64],
+    q: &mut [f64],
+) -> f64 {
+    let n = op.len();
+    assert!(
+        z.len() == n && p.len() == n && q.len() == n,
+        "direction and product: length mismatch"
+    );
+    let update = |off: usize, pc: &mut [f64]| match beta {
+        Some(beta) => {
+            for (pi, zi) in pc.iter_mut().zip(&z[off..]) {
+                *pi = zi + beta * *pi;
+            }
+        }
+        None => pc.copy_from_slice(&z[off..off + pc.len()]),
+    };
+    if n >= PAR_MIN && rayon::current_num_threads() > 1 {
+        for_chunks_mut(p, update);
+        op.apply(p, q);
+        return dot(p, q);
+    }
+    let [nx, ny, nz] = op.dims;
+    let sz = nx * ny;
+    let mut sum = 0.0;
+    let mut next_chunk = 0;
+    update(0, &mut p[..sz.min(n)]);
+    for k in 0..nz {
+        if k + 1 < nz {
+            update((k + 1) * sz, &mut p[(k + 1) * sz..(k + 2) * sz]);
+        }
+        for (j, qr) in q[k * sz..(k + 1) * sz].chunks_exact_mut(nx).enumerate() {
+            op.apply_row(p, qr, j, k);
+        }
+        // Every chunk whose q is complete.
+        let done = (k + 1) * sz;
+        while next_chunk * CHUNK < n && ((next_chunk + 1) * CHUNK).min(n) <= done {
+            let r = next_chunk * CHUNK..((next_chunk + 1) * CHUNK).min(n);
+            sum += dot_chunk(&p[r.clone()], &q[r]);
+            next_chunk += 1;
+        }
+    }
+    sum
+}
+
 /// x += α p, r −= α q; returns r·r (the chunked [`dot`] of the new r).
 fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f64) -> f64 {
     let n = r.len();
@@ -1490,13 +1547,14 @@ impl PressureSystem {
             };
         }
         self.precondition();
-        self.p.copy_from_slice(&self.z);
         let mut rz = dot(&self.r, &self.z);
+        // The first direction is z itself.
+        let mut beta = None;
         let mut it = 0;
         while it < control.max_iterations {
             it += 1;
-            self.op.apply(&self.p, &mut self.q);
-            let pq = dot(&self.p, &self.q);
+            // p = z + β p, q = A p and p·q.
+            let pq = direction_and_product(&self.op, &self.z, beta, &mut self.p, &mut self.q);
             if !(pq > 0.0 && pq.is_finite()) {
                 break;
             }
@@ -1507,14 +1565,8 @@ impl PressureSystem {
             }
             self.precondition();
             let rz_new = dot(&self.r, &self.z);
-            let beta = rz_new / rz;
+            beta = Some(rz_new / rz);
             rz = rz_new;
-            let z = &self.z;
-            for_chunks_mut(&mut self.p, |off, pc| {
-                for (pi, zi) in pc.iter_mut().zip(&z[off..]) {
-                    *pi = zi + beta * *pi;
-                }
-            });
         }
         SolveOutcome {
             iterations: it,
@@ -1778,6 +1830,59 @@ mod tests {
                     got[c],
                     plain[c]
                 );
+            }
+        }
+    }
+
+    /// The fused conjugate-gradient direction and product gives the bits of
+    /// the three passes (p = z + β p, q = A p, the chunked p·q), for the first
+    /// direction and a later one, below and above the length where the
+    /// chunks run in parallel (chunks that end inside a plane included), on
+    /// one thread (the fused pass) and two.
+    #[test]
+    fn direction_and_product_is_the_three_passes_bit_for_bit() {
+        let spread = |i: usize, salt: usize, lo: f64| {
+            lo + ((i * 2654435761 + salt * 40503) % 10007) as f64 / 10007.0
+        };
+        for dims in [[7, 6, 5], [33, 34, 30]] {
+            let [nx, ny, nz] = dims;
+            let n = nx * ny * nz;
+            let mut op = Stencil::zeros(dims);
+            for c in 0..n {
+                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+                op.cx[c] = if i + 1 < nx { spread(c, 1, 0.5) } else { 0.0 };
+                op.cy[c] = if j + 1 < ny { spread(c, 2, 0.5) } else { 0.0 };
+                op.cz[c] = if k + 1 < nz { spread(c, 3, 0.5) } else { 0.0 };
+                op.diag[c] = spread(c, 4, 0.1);
+            }
+            op.add_couplings_to_diagonal();
+            let z: Vec<f64> = (0..n).map(|c| spread(c, 5, -0.5)).collect();
+            let old_p: Vec<f64> = (0..n).map(|c| spread(c, 6, -0.5)).collect();
+            for beta in [None, Some(0.37)] {
+                let mut want_p = old_p.clone();
+                for (p, z) in want_p.iter_mut().zip(&z) {
+                    *p = match beta {
+                        Some(beta) => z + beta * *p,
+                        None => *z,
+                    };
+                }
+                let mut want_q = vec![0.0; n];
+                op.apply(&want_p, &mut want_q);
+                let want_pq = dot(&want_p, &want_q);
+                for threads in [1, 2] {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    let (mut p, mut q) = (old_p.clone(), vec![f64::NAN; n]);
+                    let pq = pool.install(|| direction_and_product(&op, &z, beta, &mut p, &mut q));
+                    let what = format!("{dims:?}, β {beta:?}, {threads} threads");
+                    assert_eq!(pq.to_bits(), want_pq.to_bits(), "{what}: p·q");
+                    for c in 0..n {
+                        assert_eq!(p[c].to_bits(), want_p[c].to_bits(), "{what}: p[{c}]");
+                        assert_eq!(q[c].to_bits(), want_q[c].to_bits(), "{what}: q[{c}]");
+                    }
+                }
             }
         }
     }

@@ -1582,6 +1582,29 @@ mod tests {
     use super::*;
     use crate::{PressureSolver, SolverControl};
 
+    /// A deterministic spread of values in [lo, lo + 1).
+    fn spread(i: usize, salt: usize, lo: f64) -> f64 {
+        lo + ((i * 2654435761 + salt * 40503) % 10007) as f64 / 10007.0
+    }
+
+    /// A 7-point operator on `dims` whose couplings differ in every
+    /// direction and cell (each in [0.5, 1.5), none across the boundary),
+    /// its diagonal their sum plus [0.1, 1.1): a coupling read from the
+    /// wrong side changes the result.
+    fn varied_operator(dims: [usize; 3]) -> Stencil {
+        let [nx, ny, nz] = dims;
+        let mut op = Stencil::zeros(dims);
+        for c in 0..nx * ny * nz {
+            let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+            op.cx[c] = if i + 1 < nx { spread(c, 1, 0.5) } else { 0.0 };
+            op.cy[c] = if j + 1 < ny { spread(c, 2, 0.5) } else { 0.0 };
+            op.cz[c] = if k + 1 < nz { spread(c, 3, 0.5) } else { 0.0 };
+            op.diag[c] = spread(c, 4, 0.1);
+        }
+        op.add_couplings_to_diagonal();
+        op
+    }
+
     /// A sum may run inside another sum's parallel loop on the same thread
     /// (what rayon does when a waiting thread takes another job that also
     /// sums): the inner sum gets partials of its own and both results are
@@ -1679,20 +1702,12 @@ mod tests {
     /// on a grid long enough for it).
     #[test]
     fn gauss_seidel_pair_is_the_textbook_sweep() {
-        // A deterministic spread of values in [lo, lo + 1).
-        let spread = |i: usize, salt: usize, lo: f64| {
-            lo + ((i * 2654435761 + salt * 40503) % 10007) as f64 / 10007.0
-        };
         for (dims, threads) in [([7, 6, 5], 1), ([33, 34, 30], 1), ([33, 34, 30], 2)] {
             let [nx, ny, nz] = dims;
             let n = nx * ny * nz;
-            let mut op = Stencil::zeros(dims);
-            for c in 0..n {
-                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
-                op.cx[c] = if i + 1 < nx { spread(c, 1, 0.5) } else { 0.0 };
-                op.cy[c] = if j + 1 < ny { spread(c, 2, 0.5) } else { 0.0 };
-                op.cz[c] = if k + 1 < nz { spread(c, 3, 0.5) } else { 0.0 };
-            }
+            // The couplings of the shared operator, its diagonal summed here
+            // from the textbook neighbour list below.
+            let mut op = varied_operator(dims);
             // Neighbours of cell c with their couplings.
             let neighbours = |c: usize| {
                 let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
@@ -1771,9 +1786,6 @@ mod tests {
     /// agglomerate.
     #[test]
     fn restricted_residual_is_the_residual_then_the_sum() {
-        let spread = |i: usize, salt: usize, lo: f64| {
-            lo + ((i * 2654435761 + salt * 40503) % 10007) as f64 / 10007.0
-        };
         let cases = [
             ([7, 6, 5], [1, 1, 1], 1),
             ([8, 5, 6], [0, 1, 1], 1),
@@ -1783,15 +1795,7 @@ mod tests {
         for (dims, shift, threads) in cases {
             let [nx, ny, nz] = dims;
             let n = nx * ny * nz;
-            let mut op = Stencil::zeros(dims);
-            for c in 0..n {
-                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
-                op.cx[c] = if i + 1 < nx { spread(c, 1, 0.5) } else { 0.0 };
-                op.cy[c] = if j + 1 < ny { spread(c, 2, 0.5) } else { 0.0 };
-                op.cz[c] = if k + 1 < nz { spread(c, 3, 0.5) } else { 0.0 };
-                op.diag[c] = spread(c, 4, 0.1);
-            }
-            op.add_couplings_to_diagonal();
+            let op = varied_operator(dims);
             let x: Vec<f64> = (0..n).map(|c| spread(c, 5, -0.5)).collect();
             let b: Vec<f64> = (0..n).map(|c| spread(c, 6, -0.5)).collect();
             let cd: [usize; 3] = std::array::from_fn(|a| dims[a].div_ceil(1 << shift[a]));
@@ -1841,21 +1845,10 @@ mod tests {
     /// one thread (the fused pass) and two.
     #[test]
     fn direction_and_product_is_the_three_passes_bit_for_bit() {
-        let spread = |i: usize, salt: usize, lo: f64| {
-            lo + ((i * 2654435761 + salt * 40503) % 10007) as f64 / 10007.0
-        };
         for dims in [[7, 6, 5], [33, 34, 30]] {
             let [nx, ny, nz] = dims;
             let n = nx * ny * nz;
-            let mut op = Stencil::zeros(dims);
-            for c in 0..n {
-                let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
-                op.cx[c] = if i + 1 < nx { spread(c, 1, 0.5) } else { 0.0 };
-                op.cy[c] = if j + 1 < ny { spread(c, 2, 0.5) } else { 0.0 };
-                op.cz[c] = if k + 1 < nz { spread(c, 3, 0.5) } else { 0.0 };
-                op.diag[c] = spread(c, 4, 0.1);
-            }
-            op.add_couplings_to_diagonal();
+            let op = varied_operator(dims);
             let z: Vec<f64> = (0..n).map(|c| spread(c, 5, -0.5)).collect();
             let old_p: Vec<f64> = (0..n).map(|c| spread(c, 6, -0.5)).collect();
             for beta in [None, Some(0.37)] {

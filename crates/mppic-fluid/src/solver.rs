@@ -748,7 +748,13 @@ impl FluidSolver {
         let (geom, phi, velocity) = (&self.geom, &self.phi, &state.velocity);
         each_set(&mut self.sets, |a, set| {
             let (u_old, _) = velocity.component(mppic_grid::Axis::ALL[a]);
-            set.assemble_momentum(&views[a], u_old, gravity[a], dt, rho, geom, phi);
+            // The set's axis as a constant of the assembly.
+            let assemble = match a {
+                0 => FaceSet::assemble_momentum::<0>,
+                1 => FaceSet::assemble_momentum::<1>,
+                _ => FaceSet::assemble_momentum::<2>,
+            };
+            assemble(set, &views[a], u_old, gravity[a], dt, rho, geom, phi);
         });
         self.assemble_pressure(&views);
         let pressure_ok = self.pressure.prepare();
@@ -1177,9 +1183,9 @@ impl FaceSet {
     }
 
     /// Matrix values, a_P, d and the pressure-free right-hand side
-    /// (Eq. 44 with Eqs. 45, 48, 50).
+    /// (Eq. 44 with Eqs. 45, 48, 50) of the set of axis `A`.
     #[allow(clippy::too_many_arguments)]
-    fn assemble_momentum(
+    fn assemble_momentum<const A: usize>(
         &mut self,
         cv: &CouplingView<'_>,
         u_old: &[f64],
@@ -1189,26 +1195,8 @@ impl FaceSet {
         geom: &Geometry,
         phi: &[Vec<f64>; 3],
     ) {
+        debug_assert_eq!(self.axis, A, "momentum assembly: the set's axis");
         self.fresh = None;
-        match self.axis {
-            0 => self.assemble_momentum_on::<0>(cv, u_old, g, dt, rho, geom, phi),
-            1 => self.assemble_momentum_on::<1>(cv, u_old, g, dt, rho, geom, phi),
-            _ => self.assemble_momentum_on::<2>(cv, u_old, g, dt, rho, geom, phi),
-        }
-    }
-
-    /// [`FaceSet::assemble_momentum`] on the set of axis `A`.
-    #[allow(clippy::too_many_arguments)]
-    fn assemble_momentum_on<const A: usize>(
-        &mut self,
-        cv: &CouplingView<'_>,
-        u_old: &[f64],
-        g: f64,
-        dt: f64,
-        rho: f64,
-        geom: &Geometry,
-        phi: &[Vec<f64>; 3],
-    ) {
         let a = A;
         let dims = self.dims;
         // Rows in storage order, their (i, j, k) from the loops rather than

@@ -52,6 +52,15 @@ impl Layout {
             threads: (cores / workers).max(1),
         }
     }
+
+    /// Worker threads of the last job to start: every thread of the layout.
+    /// When it starts no job is left for the other workers, whose cores
+    /// would sit idle as they finish; with the whole layout's threads it
+    /// takes them up (sharing them until the others end). The same bits on
+    /// any thread count, so the same report.
+    pub fn last_threads(&self) -> usize {
+        self.workers * self.threads
+    }
 }
 
 /// A job that panicked: its name and the panic's message.
@@ -63,7 +72,8 @@ pub struct Panicked {
     pub message: String,
 }
 
-/// Run `jobs` as `layout` says and return their results in the order given.
+/// Run `jobs` as `layout` says and return their results in the order given;
+/// the last to start runs on [`Layout::last_threads`].
 /// Progress goes to stderr: a line when each job starts and when it ends. A
 /// job that panics is reported as [`Panicked`] (its message was printed when
 /// it happened) and the others go on.
@@ -105,15 +115,27 @@ pub fn run_all<T: Send>(
                         .expect("job slot")
                         .take()
                         .expect("each job runs once");
+                    let last = k + 1 == total && layout.last_threads() > layout.threads;
+                    let last_pool = last.then(|| {
+                        rayon::ThreadPoolBuilder::new()
+                            .num_threads(layout.last_threads())
+                            .build()
+                            .expect("a thread pool for the last job")
+                    });
                     eprintln!(
-                        "{label}: start {} ({:.0} s in)",
+                        "{label}: start {}{} ({:.0} s in)",
                         job.name,
+                        if last {
+                            format!(" on {} threads, the last", layout.last_threads())
+                        } else {
+                            String::new()
+                        },
                         started.elapsed().as_secs_f64()
                     );
                     let t = Instant::now();
                     let run = job.run;
                     let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        pool.install(run)
+                        last_pool.as_ref().unwrap_or(&pool).install(run)
                     }))
                     .map_err(|payload| Panicked {
                         name: job.name.clone(),
@@ -173,8 +195,12 @@ mod tests {
             out.iter().map(|r| r.0).collect::<Vec<_>>(),
             (0..7).collect::<Vec<_>>()
         );
-        // Each job ran inside its worker's pool.
-        assert!(out.iter().all(|r| r.1 == 2), "{out:?}");
+        // Each job ran inside its worker's pool, but the last to start (the
+        // cheapest, given last: job 6) on every thread of the layout.
+        for (k, threads) in &out {
+            let want = if *k == 6 { 6 } else { 2 };
+            assert_eq!(*threads, want, "job {k}: {out:?}");
+        }
     }
 
     #[test]

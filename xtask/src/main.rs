@@ -42,10 +42,11 @@ enum Command {
         #[arg(long, conflicts_with = "quick")]
         sweep: bool,
         /// Runs side by side (default: one per core), the cores shared among
-        /// them; 1 runs the problems one after the other on every core. Each
-        /// run gives the same bits for any thread count, so the report is
-        /// the same; only the run times differ. Not used by `--sweep`, whose
-        /// run times are what it measures.
+        /// them, the last to start on all of them; 1 runs the problems one
+        /// after the other on every core. Each run gives the same bits for
+        /// any thread count, so the report is the same; only the run times
+        /// differ. Not used by `--sweep`, whose run times are what it
+        /// measures.
         #[arg(long)]
         jobs: Option<usize>,
     },
@@ -263,12 +264,17 @@ fn main() -> ExitCode {
             }
             let passed = verify::report(&rows, size);
             println!(
-                "wall time {:.0} s: {} run{} at a time on {} thread{} each (each row's run time is its own run's)",
+                "wall time {:.0} s: {} run{} at a time on {} thread{} each{} (each row's run time is its own run's)",
                 started.elapsed().as_secs_f64(),
                 layout.workers,
                 if layout.workers == 1 { "" } else { "s" },
                 layout.threads,
-                if layout.threads == 1 { "" } else { "s" }
+                if layout.threads == 1 { "" } else { "s" },
+                if layout.last_threads() > layout.threads {
+                    format!(", the last to start on {}", layout.last_threads())
+                } else {
+                    String::new()
+                }
             );
             if passed {
                 ExitCode::SUCCESS

@@ -1197,7 +1197,6 @@ impl FaceSet {
     ) {
         debug_assert_eq!(self.axis, A, "momentum assembly: the set's axis");
         self.fresh = None;
-        let a = A;
         let dims = self.dims;
         // Rows in storage order, their (i, j, k) from the loops rather than
         // divided out of the index.
@@ -1242,7 +1241,7 @@ impl FaceSet {
             // Cross-axis CV faces on the domain boundary: inflow brings zero
             // tangential momentum.
             for b in 0..3 {
-                if b == a {
+                if b == A {
                     continue;
                 }
                 if ijk[b] + 1 == dims[b] {
@@ -1270,7 +1269,7 @@ impl FaceSet {
                 // ijk is at hand: no second conversion from idx.
                 let node = self.boundary.at(ijk);
                 if node.reservoir {
-                    let outward = if ijk[a] == 0 { -1.0 } else { 1.0 };
+                    let outward = if ijk[A] == 0 { -1.0 } else { 1.0 };
                     let inflow = -outward * u_old[idx];
                     if inflow > 0.0 {
                         a_p += rho * th * self.area * node.open * inflow;
@@ -1596,7 +1595,6 @@ impl FaceSet {
             });
             // (A u')_row where it is used: no vector of A u' is stored.
             let du = &*first;
-            let this = &*self;
             for_chunks_mut(u, |o, uc| {
                 for (t, ui) in uc.iter_mut().enumerate() {
                     let idx = o + t;

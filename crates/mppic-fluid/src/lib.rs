@@ -31,6 +31,7 @@
 mod coupling;
 pub mod pressure;
 mod solver;
+mod team;
 
 use mppic_grid::{CellField, FaceFields, Grid};
 

@@ -15,6 +15,7 @@ use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use rayon::prelude::*;
 
+use crate::team::{with_team, Team};
 use crate::{PressureSolver, SolverControl};
 
 /// Cells per chunk of every reduction: partial sums are taken over fixed
@@ -26,6 +27,71 @@ const CHUNK: usize = 4096;
 /// (results do not depend on it: every cell and every reduction chunk is
 /// computed the same way on any thread).
 pub(crate) const PAR_MIN: usize = 1 << 15;
+
+/// Shorter operators and vectors than [`PAR_MIN`], but at least this long,
+/// are split in two between the threads of a [`Team`] when a solve has one
+/// (see [`PressureSystem::solve`]); shorter ones, whose passes take a
+/// microsecond or less, run on the calling thread. (From 4,096 instead, the
+/// 15 × 15 × 40 solve took 1.48–1.54 ms on two threads against 1.40–1.48,
+/// `examples/pressure_solvers.rs`.)
+const TEAM_MIN: usize = 1000;
+
+/// The fewest cells of a solve that takes a team. On smaller grids the
+/// hand-overs cost more than the second thread gives: problem A's 1,250
+/// cells took 2.84–2.88 ms of fluid solve per step on a team against
+/// 2.12–2.26 without.
+const TEAM_SOLVE_MIN: usize = 4096;
+
+/// The team, if `team` is one and a pass of `n` cells is in its range.
+fn team_for(team: Option<&Team>, n: usize) -> Option<&Team> {
+    team.filter(|_| (TEAM_MIN..PAR_MIN).contains(&n))
+}
+
+/// The chunk at which a team splits an `n`-long chunked pass: the chunk
+/// boundary nearest `n / 2` (whole chunks on each side, so each chunk's
+/// partial sum is the one-thread pass's).
+fn chunk_split(n: usize) -> usize {
+    ((n / 2 + CHUNK / 2) / CHUNK).min(n / CHUNK)
+}
+
+/// `f(k, plane)` on the consecutive `plane_len`-long planes of `v`: in
+/// parallel on rayon's threads when the pass covers `work` ≥ [`PAR_MIN`]
+/// cells, split in two halves of planes on `team` when it serves `work`
+/// cells, else in order on this thread. Every plane is computed the same
+/// way on any path.
+fn for_planes(
+    team: Option<&Team>,
+    work: usize,
+    v: &mut [f64],
+    plane_len: usize,
+    f: impl Fn(usize, &mut [f64]) + Sync,
+) {
+    if work >= PAR_MIN {
+        v.par_chunks_mut(plane_len)
+            .enumerate()
+            .for_each(|(k, p)| f(k, p));
+    } else if let Some(team) = team_for(team, work) {
+        let mid = v.len().div_ceil(plane_len) / 2;
+        let (lo, hi) = v.split_at_mut(mid * plane_len);
+        let f = &f;
+        team.join(
+            || {
+                lo.chunks_mut(plane_len)
+                    .enumerate()
+                    .for_each(|(k, p)| f(k, p))
+            },
+            || {
+                hi.chunks_mut(plane_len)
+                    .enumerate()
+                    .for_each(|(k, p)| f(mid + k, p))
+            },
+        );
+    } else {
+        v.chunks_mut(plane_len)
+            .enumerate()
+            .for_each(|(k, p)| f(k, p));
+    }
+}
 
 /// A raw pointer shared by the rows of a red–black half sweep, which write
 /// disjoint cells and read only cells nobody writes during the sweep, or by
@@ -113,23 +179,33 @@ impl Stencil {
     /// `y = A x`. Branch-free inner loops; planes run in parallel on large
     /// operators (each cell is computed the same way whatever the split).
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        self.apply_on(None, x, y);
+    }
+
+    /// [`Stencil::apply`], split on `team` when it serves this operator.
+    fn apply_on(&self, team: Option<&Team>, x: &[f64], y: &mut [f64]) {
         assert!(
             x.len() == self.len() && y.len() == self.len(),
             "stencil apply: length mismatch"
         );
-        self.for_rows(y, |yr, j, k| self.apply_row(x, yr, j, k));
+        self.for_rows(team, y, |yr, j, k| self.apply_row(x, yr, j, k));
     }
 
     /// `r = b − A x`, row by row (each row's `A x` then `b −` it while the
     /// row is in cache): the bits of [`Stencil::apply`] followed by the
     /// subtraction.
     pub fn residual(&self, x: &[f64], b: &[f64], r: &mut [f64]) {
+        self.residual_on(None, x, b, r);
+    }
+
+    /// [`Stencil::residual`], split on `team` when it serves this operator.
+    fn residual_on(&self, team: Option<&Team>, x: &[f64], b: &[f64], r: &mut [f64]) {
         let n = self.len();
         assert!(
             x.len() == n && b.len() == n && r.len() == n,
             "stencil residual: length mismatch"
         );
-        self.for_rows(r, |rr, j, k| self.residual_row(x, b, rr, j, k));
+        self.for_rows(team, r, |rr, j, k| self.residual_row(x, b, rr, j, k));
     }
 
     /// Row (j, k) of `b − A x` into `r` (one x row long).
@@ -142,27 +218,23 @@ impl Stencil {
         }
     }
 
-    /// `row(y_row, j, k)` on every x row of a cell vector `y`, the planes in
-    /// parallel on large operators.
-    fn for_rows(&self, y: &mut [f64], row: impl Fn(&mut [f64], usize, usize) + Sync) {
+    /// `row(y_row, j, k)` on every x row of a cell vector `y`, the planes
+    /// shared as [`for_planes`] says.
+    fn for_rows(
+        &self,
+        team: Option<&Team>,
+        y: &mut [f64],
+        row: impl Fn(&mut [f64], usize, usize) + Sync,
+    ) {
         if y.is_empty() {
             return;
         }
         let [nx, ny, _] = self.dims;
-        let plane = |k: usize, yp: &mut [f64]| {
+        for_planes(team, y.len(), y, nx * ny, |k, yp| {
             for (j, yr) in yp.chunks_exact_mut(nx).enumerate() {
                 row(yr, j, k);
             }
-        };
-        if y.len() >= PAR_MIN {
-            y.par_chunks_mut(nx * ny)
-                .enumerate()
-                .for_each(|(k, yp)| plane(k, yp));
-        } else {
-            for (k, yp) in y.chunks_mut(nx * ny).enumerate() {
-                plane(k, yp);
-            }
-        }
+        });
     }
 
     /// Row (`j`, `k`) of `y = A x` into `y` (length nx).
@@ -228,7 +300,14 @@ impl Stencil {
     /// (`(i + j + k) % 2 == colour`): red–black ordering, so the result does
     /// not depend on the order inside the colour (nor on the thread count:
     /// a cell of one colour reads only cells of the other).
-    fn gauss_seidel_colour(&self, b: &[f64], inv_diag: &[f64], x: &mut [f64], colour: usize) {
+    fn gauss_seidel_colour(
+        &self,
+        team: Option<&Team>,
+        b: &[f64],
+        inv_diag: &[f64],
+        x: &mut [f64],
+        colour: usize,
+    ) {
         let n = self.len();
         assert!(b.len() == n && inv_diag.len() == n && x.len() == n);
         if n == 0 {
@@ -246,6 +325,12 @@ impl Stencil {
         };
         if n >= PAR_MIN {
             (0..nz).into_par_iter().for_each(plane);
+        } else if let Some(team) = team_for(team, n) {
+            let plane = &plane;
+            team.join(
+                || (0..nz / 2).for_each(plane),
+                || (nz / 2..nz).for_each(plane),
+            );
         } else {
             (0..nz).for_each(plane);
         }
@@ -260,9 +345,11 @@ impl Stencil {
     /// none swept yet. Every cell thus reads what it reads in two passes,
     /// while each plane is read from memory about once instead of twice.
     /// `from_zero`: the first colour's half sweep is [`first_red`]'s (x = 0
-    /// before it; `first` must be 0).
+    /// before it; `first` must be 0). With a `team` that serves the
+    /// operator, the two half sweeps, each split on the team.
     fn gauss_seidel_pair(
         &self,
+        team: Option<&Team>,
         b: &[f64],
         inv_diag: &[f64],
         x: &mut [f64],
@@ -271,14 +358,15 @@ impl Stencil {
     ) {
         let n = self.len();
         let second = 1 - first;
-        if n >= PAR_MIN && rayon::current_num_threads() > 1 {
-            // Planes of one colour in parallel, as before.
+        if (n >= PAR_MIN && rayon::current_num_threads() > 1) || team_for(team, n).is_some() {
+            // Planes of one colour in parallel (or in two halves on the
+            // team), one colour after the other.
             if from_zero {
-                first_red(self.dims, b, inv_diag, x);
+                first_red(team, self.dims, b, inv_diag, x);
             } else {
-                self.gauss_seidel_colour(b, inv_diag, x, first);
+                self.gauss_seidel_colour(team, b, inv_diag, x, first);
             }
-            self.gauss_seidel_colour(b, inv_diag, x, second);
+            self.gauss_seidel_colour(team, b, inv_diag, x, second);
             return;
         }
         assert!(b.len() == n && inv_diag.len() == n && x.len() == n);
@@ -558,27 +646,40 @@ fn with_partials<R>(len: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
     out
 }
 
-/// Sum of per-chunk partials computed (in parallel on long vectors) by
-/// `f(chunk index)`, added in chunk order: the same bits on any number of
-/// threads.
-pub(crate) fn chunked_sum<F>(n: usize, f: F) -> f64
+/// Sum of per-chunk partials computed by `f(chunk index)` (in parallel on
+/// long vectors, in two halves on `team` when it serves `n` cells), added
+/// in chunk order: the same bits on any number of threads.
+pub(crate) fn chunked_sum<F>(team: Option<&Team>, n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync,
 {
     let chunks = n.div_ceil(CHUNK);
-    if n < PAR_MIN {
-        return (0..chunks).fold(0.0, |t, c| t + f(c));
+    if n >= PAR_MIN {
+        return with_partials(chunks, |p| {
+            p.par_iter_mut().enumerate().for_each(|(c, v)| *v = f(c));
+            p.iter().fold(0.0, |t, v| t + v)
+        });
     }
-    with_partials(chunks, |p| {
-        p.par_iter_mut().enumerate().for_each(|(c, v)| *v = f(c));
-        p.iter().fold(0.0, |t, v| t + v)
-    })
+    if let Some(team) = team_for(team, n) {
+        return with_partials(chunks, |p| {
+            let mid = chunk_split(n);
+            let (lo, hi) = p.split_at_mut(mid);
+            let f = &f;
+            team.join(
+                || lo.iter_mut().enumerate().for_each(|(c, v)| *v = f(c)),
+                || hi.iter_mut().enumerate().for_each(|(c, v)| *v = f(mid + c)),
+            );
+            p.iter().fold(0.0, |t, v| t + v)
+        });
+    }
+    (0..chunks).fold(0.0, |t, c| t + f(c))
 }
 
-/// Deterministic dot product: fixed chunks, summed in order.
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// Deterministic dot product: fixed chunks, summed in order (shared as
+/// [`chunked_sum`] says).
+pub(crate) fn dot(team: Option<&Team>, a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
-    chunked_sum(n, |c| {
+    chunked_sum(team, n, |c| {
         let r = c * CHUNK..((c + 1) * CHUNK).min(n);
         dot_chunk(&a[r.clone()], &b[r])
     })
@@ -817,17 +918,29 @@ impl Multigrid {
     /// are swapped in and back out, so no copy is made and the finest
     /// level keeps no vectors of its own); `r` is unchanged on return.
     pub fn apply_in_place(&mut self, fine: &Stencil, r: &mut Vec<f64>, z: &mut Vec<f64>) {
+        self.apply_in_place_on(None, fine, r, z);
+    }
+
+    /// [`Multigrid::apply_in_place`], each level's passes split on `team`
+    /// when it serves the level.
+    fn apply_in_place_on(
+        &mut self,
+        team: Option<&Team>,
+        fine: &Stencil,
+        r: &mut Vec<f64>,
+        z: &mut Vec<f64>,
+    ) {
         assert_eq!(fine.dims, self.levels[0].dims, "multigrid: dims");
         let n = self.levels[0].len();
         assert!(r.len() == n && z.len() == n, "multigrid: vector lengths");
         std::mem::swap(&mut self.levels[0].b, r);
         std::mem::swap(&mut self.levels[0].x, z);
-        self.cycle(0, fine);
+        self.cycle(team, 0, fine);
         std::mem::swap(&mut self.levels[0].b, r);
         std::mem::swap(&mut self.levels[0].x, z);
     }
 
-    fn cycle(&mut self, l: usize, finest: &Stencil) {
+    fn cycle(&mut self, team: Option<&Team>, l: usize, finest: &Stencil) {
         let last = self.levels.len() - 1;
         if l == last {
             let lv = &mut self.levels[l];
@@ -842,7 +955,7 @@ impl Multigrid {
             let op = if l == 0 { finest } else { &*op };
             for s in 0..self.sweeps {
                 // The first red half sweep from x = 0 reads only zeros.
-                op.gauss_seidel_pair(b, inv_diag, x, 0, s == 0);
+                op.gauss_seidel_pair(team, b, inv_diag, x, 0, s == 0);
             }
             if self.sweeps == 0 {
                 x.fill(0.0);
@@ -854,6 +967,7 @@ impl Multigrid {
             let coarse = &mut tail[0];
             let op = if l == 0 { finest } else { &fine.op };
             restrict_residual(
+                team,
                 op,
                 &fine.x,
                 &fine.b,
@@ -863,15 +977,16 @@ impl Multigrid {
                 &mut coarse.b,
             );
         }
-        self.cycle(l + 1, finest);
+        self.cycle(team, l + 1, finest);
         {
             let (head, tail) = self.levels.split_at_mut(l + 1);
             let fine = &mut head[l];
             let coarse = &tail[0];
-            prolong_add(fine.dims, &mut fine.x, coarse.shift, coarse.dims, &coarse.x);
+            let (fd, cd) = (fine.dims, coarse.dims);
+            prolong_add(team, fd, &mut fine.x, coarse.shift, cd, &coarse.x);
             let op = if l == 0 { finest } else { &fine.op };
             for _ in 0..self.sweeps {
-                op.gauss_seidel_pair(&fine.b, &fine.inv_diag, &mut fine.x, 1, false);
+                op.gauss_seidel_pair(team, &fine.b, &fine.inv_diag, &mut fine.x, 1, false);
             }
         }
     }
@@ -905,7 +1020,10 @@ where
 /// complete, while both are in cache. Otherwise the three passes, the
 /// planes and chunks in parallel. Each value is the same either way, and
 /// the chunks are summed in order, so the bits do not depend on the path.
+/// With a `team` that serves the operator, the three passes, each split on
+/// the team.
 fn direction_and_product(
+    team: Option<&Team>,
     op: &Stencil,
     z: &[f64],
     beta: Option<f64>,
@@ -925,13 +1043,13 @@ fn direction_and_product(
         }
         None => pc.copy_from_slice(&z[off..off + pc.len()]),
     };
-    if n >= PAR_MIN && rayon::current_num_threads() > 1 {
-        for_chunks_mut(p, update);
-        op.apply(p, q);
-        return dot(p, q);
-    }
     let [nx, ny, nz] = op.dims;
     let sz = nx * ny;
+    if (n >= PAR_MIN && rayon::current_num_threads() > 1) || team_for(team, n).is_some() {
+        for_planes(team, n, p, sz, |k, pk| update(k * sz, pk));
+        op.apply_on(team, p, q);
+        return dot(team, p, q);
+    }
     let mut sum = 0.0;
     let mut next_chunk = 0;
     update(0, &mut p[..sz.min(n)]);
@@ -953,8 +1071,16 @@ fn direction_and_product(
     sum
 }
 
-/// x += α p, r −= α q; returns r·r (the chunked [`dot`] of the new r).
-fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f64) -> f64 {
+/// x += α p, r −= α q; returns r·r (the chunked [`dot`] of the new r),
+/// shared as [`chunked_sum`] says.
+fn update_and_norm(
+    team: Option<&Team>,
+    x: &mut [f64],
+    r: &mut [f64],
+    p: &[f64],
+    q: &[f64],
+    alpha: f64,
+) -> f64 {
     let n = r.len();
     let body = |xc: &mut [f64], rc: &mut [f64], pc: &[f64], qc: &[f64]| {
         for (((xi, ri), pi), qi) in xc.iter_mut().zip(rc.iter_mut()).zip(pc).zip(qc) {
@@ -963,7 +1089,34 @@ fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f6
         }
         dot_chunk(rc, rc)
     };
+    // Each chunk's r·r, in order, into `out`.
+    let chunks = |x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], out: &mut [f64]| {
+        for ((((xc, rc), pc), qc), v) in x
+            .chunks_mut(CHUNK)
+            .zip(r.chunks_mut(CHUNK))
+            .zip(p.chunks(CHUNK))
+            .zip(q.chunks(CHUNK))
+            .zip(out)
+        {
+            *v = body(xc, rc, pc, qc);
+        }
+    };
     if n < PAR_MIN {
+        if let Some(team) = team_for(team, n) {
+            return with_partials(n.div_ceil(CHUNK), |part| {
+                let mid = chunk_split(n);
+                let at = mid * CHUNK;
+                let (x0, x1) = x.split_at_mut(at);
+                let (r0, r1) = r.split_at_mut(at);
+                let (v0, v1) = part.split_at_mut(mid);
+                let chunks = &chunks;
+                team.join(
+                    || chunks(x0, r0, &p[..at], &q[..at], v0),
+                    || chunks(x1, r1, &p[at..], &q[at..], v1),
+                );
+                part.iter().fold(0.0, |t, v| t + v)
+            });
+        }
         let mut t = 0.0;
         for (((xc, rc), pc), qc) in x
             .chunks_mut(CHUNK)
@@ -987,18 +1140,11 @@ fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f6
 }
 
 /// The red half sweep from x = 0: x = b / diag on red cells, 0 on black.
-fn first_red(dims: [usize; 3], b: &[f64], inv_diag: &[f64], x: &mut [f64]) {
+fn first_red(team: Option<&Team>, dims: [usize; 3], b: &[f64], inv_diag: &[f64], x: &mut [f64]) {
     let sz = dims[0] * dims[1];
-    let plane = |k: usize, xp: &mut [f64]| first_red_plane(dims, b, inv_diag, k, xp);
-    if x.len() >= PAR_MIN {
-        x.par_chunks_mut(sz)
-            .enumerate()
-            .for_each(|(k, xp)| plane(k, xp));
-    } else {
-        for (k, xp) in x.chunks_mut(sz).enumerate() {
-            plane(k, xp);
-        }
-    }
+    for_planes(team, x.len(), x, sz, |k, xp| {
+        first_red_plane(dims, b, inv_diag, k, xp)
+    });
 }
 
 /// [`first_red`] on plane `k` (`xp`, the plane's cells).
@@ -1173,7 +1319,11 @@ const STACK_ROW: usize = 512;
 /// bits of [`Stencil::residual`] into `r` followed by [`aggregate_sum`],
 /// which this falls back to (using `r`) for rows longer than
 /// [`STACK_ROW`].
+// The fine level's operator and vectors and the coarse level's plan and
+// vector: the finest operator is the caller's, so no one `Level` holds them.
+#[allow(clippy::too_many_arguments)]
 fn restrict_residual(
+    team: Option<&Team>,
     op: &Stencil,
     x: &[f64],
     b: &[f64],
@@ -1184,11 +1334,11 @@ fn restrict_residual(
 ) {
     let [nx, ny, _] = op.dims;
     if nx > STACK_ROW {
-        op.residual(x, b, r);
-        aggregate_sum(op.dims, r, s, cd, coarse);
+        op.residual_on(team, x, b, r);
+        aggregate_sum(team, op.dims, r, s, cd, coarse);
         return;
     }
-    for_coarse_planes(op.dims, s, cd, coarse, x.len(), |cp, k| {
+    for_coarse_planes(team, op.dims, s, cd, coarse, x.len(), |cp, k| {
         let mut row = [0.0f64; STACK_ROW];
         let row = &mut row[..nx];
         for j in 0..ny {
@@ -1199,9 +1349,16 @@ fn restrict_residual(
 }
 
 /// coarse = Σ over each agglomerate of `fine` (overwrites `coarse`).
-fn aggregate_sum(fd: [usize; 3], fine: &[f64], s: [u32; 3], cd: [usize; 3], coarse: &mut [f64]) {
+fn aggregate_sum(
+    team: Option<&Team>,
+    fd: [usize; 3],
+    fine: &[f64],
+    s: [u32; 3],
+    cd: [usize; 3],
+    coarse: &mut [f64],
+) {
     let [nx, ny, _] = fd;
-    for_coarse_planes(fd, s, cd, coarse, fine.len(), |cp, k| {
+    for_coarse_planes(team, fd, s, cd, coarse, fine.len(), |cp, k| {
         for j in 0..ny {
             let frow = &fine[nx * (j + ny * k)..][..nx];
             add_to_coarse_row(&mut cp[cd[0] * (j >> s[1])..][..cd[0]], frow, s[0]);
@@ -1211,9 +1368,10 @@ fn aggregate_sum(fd: [usize; 3], fine: &[f64], s: [u32; 3], cd: [usize; 3], coar
 
 /// `fine_plane(coarse_plane, k)` for every fine plane k of every coarse
 /// plane, the coarse plane zeroed first and its fine planes in order; the
-/// coarse planes in parallel when the fine level has `fine_len` ≥
-/// [`PAR_MIN`] cells.
+/// coarse planes shared as [`for_planes`] says for the fine level's
+/// `fine_len` cells.
 fn for_coarse_planes(
+    team: Option<&Team>,
     fd: [usize; 3],
     s: [u32; 3],
     cd: [usize; 3],
@@ -1223,24 +1381,14 @@ fn for_coarse_planes(
 ) {
     let nz = fd[2];
     let csz = cd[0] * cd[1];
-    let plane = |kc: usize, cp: &mut [f64]| {
+    for_planes(team, fine_len, coarse, csz, |kc, cp| {
         cp.fill(0.0);
         let k0 = kc << s[2];
         let k1 = ((kc + 1) << s[2]).min(nz);
         for k in k0..k1 {
             fine_plane(cp, k);
         }
-    };
-    if fine_len >= PAR_MIN {
-        coarse
-            .par_chunks_mut(csz)
-            .enumerate()
-            .for_each(|(kc, cp)| plane(kc, cp));
-    } else {
-        for (kc, cp) in coarse.chunks_mut(csz).enumerate() {
-            plane(kc, cp);
-        }
-    }
+    });
 }
 
 /// Adds a fine x row to its coarse row: pairs when the level halves x
@@ -1264,10 +1412,17 @@ fn add_to_coarse_row(crow: &mut [f64], frow: &[f64], shift_x: u32) {
 }
 
 /// fine += P coarse (piecewise constant).
-fn prolong_add(fd: [usize; 3], fine: &mut [f64], s: [u32; 3], cd: [usize; 3], coarse: &[f64]) {
+fn prolong_add(
+    team: Option<&Team>,
+    fd: [usize; 3],
+    fine: &mut [f64],
+    s: [u32; 3],
+    cd: [usize; 3],
+    coarse: &[f64],
+) {
     let [nx, ny, _] = fd;
     let sz = nx * ny;
-    let plane = |k: usize, fp: &mut [f64]| {
+    for_planes(team, fine.len(), fine, sz, |k, fp| {
         for j in 0..ny {
             let crow = &coarse[cd[0] * ((j >> s[1]) + cd[1] * (k >> s[2]))..][..cd[0]];
             let frow = &mut fp[nx * j..][..nx];
@@ -1286,16 +1441,7 @@ fn prolong_add(fd: [usize; 3], fine: &mut [f64], s: [u32; 3], cd: [usize; 3], co
                 }
             }
         }
-    };
-    if fine.len() >= PAR_MIN {
-        fine.par_chunks_mut(sz)
-            .enumerate()
-            .for_each(|(k, fp)| plane(k, fp));
-    } else {
-        for (k, fp) in fine.chunks_mut(sz).enumerate() {
-            plane(k, fp);
-        }
-    }
+    });
 }
 
 /// In-place dense Cholesky (lower, row-major `n × n`). False when not
@@ -1477,8 +1623,31 @@ impl PressureSystem {
     }
 
     /// Solve `A x = b`, `x` holding the initial guess on entry.
+    ///
+    /// On two or more threads, a conjugate-gradient solve on 4,096 to
+    /// 32,767 cells (too few for rayon's parallel passes) runs on a team:
+    /// this thread and one spinning rayon worker, sharing each pass of the
+    /// levels of 1,000 cells or more in two fixed halves. The result is the
+    /// same bits as on one thread.
     pub fn solve(&mut self, b: &[f64], x: &mut [f64], control: &SolverControl) -> SolveOutcome {
-        let bnorm = dot(b, b).sqrt();
+        let n = self.op.len();
+        if self.chol.is_none()
+            && rayon::current_num_threads() > 1
+            && (TEAM_SOLVE_MIN..PAR_MIN).contains(&n)
+        {
+            return with_team(|team| self.solve_on(Some(team), b, x, control));
+        }
+        self.solve_on(None, b, x, control)
+    }
+
+    fn solve_on(
+        &mut self,
+        team: Option<&Team>,
+        b: &[f64],
+        x: &mut [f64],
+        control: &SolverControl,
+    ) -> SolveOutcome {
+        let bnorm = dot(team, b, b).sqrt();
         if let Some(ch) = &self.chol {
             let Some(f) = &ch.factor else {
                 return SolveOutcome {
@@ -1496,7 +1665,7 @@ impl PressureSystem {
             for (r, bb) in self.r.iter_mut().zip(b) {
                 *r = bb - *r;
             }
-            let res = dot(&self.r, &self.r).sqrt();
+            let res = dot(None, &self.r, &self.r).sqrt();
             return SolveOutcome {
                 iterations: 1,
                 residual: res,
@@ -1505,12 +1674,12 @@ impl PressureSystem {
                     && res <= (control.relative_tolerance * bnorm).max(control.absolute_tolerance),
             };
         }
-        self.pcg(b, x, control, bnorm)
+        self.pcg(team, b, x, control, bnorm)
     }
 
-    fn precondition(&mut self) {
+    fn precondition(&mut self, team: Option<&Team>) {
         match &mut self.mg {
-            Some(mg) => mg.apply_in_place(&self.op, &mut self.r, &mut self.z),
+            Some(mg) => mg.apply_in_place_on(team, &self.op, &mut self.r, &mut self.z),
             None => {
                 for ((z, r), d) in self.z.iter_mut().zip(&self.r).zip(&self.inv_diag) {
                     *z = r * d;
@@ -1521,13 +1690,14 @@ impl PressureSystem {
 
     fn pcg(
         &mut self,
+        team: Option<&Team>,
         b: &[f64],
         x: &mut [f64],
         control: &SolverControl,
         bnorm: f64,
     ) -> SolveOutcome {
-        self.op.residual(x, b, &mut self.r);
-        let r0 = dot(&self.r, &self.r).sqrt();
+        self.op.residual_on(team, x, b, &mut self.r);
+        let r0 = dot(team, &self.r, &self.r).sqrt();
         let target = (control.relative_tolerance * bnorm).max(control.absolute_tolerance);
         let mut res = r0;
         if !res.is_finite() {
@@ -1546,25 +1716,25 @@ impl PressureSystem {
                 converged: true,
             };
         }
-        self.precondition();
-        let mut rz = dot(&self.r, &self.z);
+        self.precondition(team);
+        let mut rz = dot(team, &self.r, &self.z);
         // The first direction is z itself.
         let mut beta = None;
         let mut it = 0;
         while it < control.max_iterations {
             it += 1;
             // p = z + β p, q = A p and p·q.
-            let pq = direction_and_product(&self.op, &self.z, beta, &mut self.p, &mut self.q);
+            let pq = direction_and_product(team, &self.op, &self.z, beta, &mut self.p, &mut self.q);
             if !(pq > 0.0 && pq.is_finite()) {
                 break;
             }
             let alpha = rz / pq;
-            res = update_and_norm(x, &mut self.r, &self.p, &self.q, alpha).sqrt();
+            res = update_and_norm(team, x, &mut self.r, &self.p, &self.q, alpha).sqrt();
             if res <= target || !res.is_finite() {
                 break;
             }
-            self.precondition();
-            let rz_new = dot(&self.r, &self.z);
+            self.precondition(team);
+            let rz_new = dot(team, &self.r, &self.z);
             beta = Some(rz_new / rz);
             rz = rz_new;
         }
@@ -1616,8 +1786,8 @@ mod tests {
         let b: Vec<f64> = (0..n)
             .map(|i| ((i * 17) % 89) as f64 * 2e-2 - 0.5)
             .collect();
-        let inner = dot(&a, &b);
-        let outer_alone = dot(&a, &a);
+        let inner = dot(None, &a, &b);
+        let outer_alone = dot(None, &a, &a);
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -1625,11 +1795,11 @@ mod tests {
                 .unwrap();
             let (outer, inners) = pool.install(|| {
                 let inners = std::sync::Mutex::new(Vec::new());
-                let outer = chunked_sum(n, |c| {
+                let outer = chunked_sum(None, n, |c| {
                     // One chunk sums a whole long vector: on one thread this
                     // runs inside the outer sum's loop, on its thread.
                     if c == 1 {
-                        inners.lock().unwrap().push(dot(&a, &b));
+                        inners.lock().unwrap().push(dot(None, &a, &b));
                     }
                     let r = c * CHUNK..((c + 1) * CHUNK).min(n);
                     dot_chunk(&a[r.clone()], &a[r])
@@ -1656,7 +1826,7 @@ mod tests {
                 .collect();
             // Separate passes: y = a − 0.3 b, then y·b and max |y|.
             let y: Vec<f64> = a.iter().zip(&b).map(|(a, b)| a - 0.3 * b).collect();
-            let want_dot = dot(&y, &b);
+            let want_dot = dot(None, &y, &b);
             let want_max = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             for threads in [1, 2] {
                 let pool = rayon::ThreadPoolBuilder::new()
@@ -1763,7 +1933,9 @@ mod tests {
                 half_sweep(&mut want, first);
                 half_sweep(&mut want, 1 - first);
                 let mut got = start;
-                pool.install(|| op.gauss_seidel_pair(&b, &inv_diag, &mut got, first, from_zero));
+                pool.install(|| {
+                    op.gauss_seidel_pair(None, &b, &inv_diag, &mut got, first, from_zero)
+                });
                 let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 for c in 0..n {
                     assert!(
@@ -1807,10 +1979,12 @@ mod tests {
             let (mut r, mut want) = (vec![0.0; n], vec![0.0; nc]);
             pool.install(|| {
                 op.residual(&x, &b, &mut r);
-                aggregate_sum(dims, &r, shift, cd, &mut want);
+                aggregate_sum(None, dims, &r, shift, cd, &mut want);
             });
             let (mut scratch, mut got) = (vec![0.0; n], vec![f64::NAN; nc]);
-            pool.install(|| restrict_residual(&op, &x, &b, &mut scratch, shift, cd, &mut got));
+            pool.install(|| {
+                restrict_residual(None, &op, &x, &b, &mut scratch, shift, cd, &mut got)
+            });
             for c in 0..nc {
                 assert_eq!(
                     got[c].to_bits(),
@@ -1861,14 +2035,15 @@ mod tests {
                 }
                 let mut want_q = vec![0.0; n];
                 op.apply(&want_p, &mut want_q);
-                let want_pq = dot(&want_p, &want_q);
+                let want_pq = dot(None, &want_p, &want_q);
                 for threads in [1, 2] {
                     let pool = rayon::ThreadPoolBuilder::new()
                         .num_threads(threads)
                         .build()
                         .unwrap();
                     let (mut p, mut q) = (old_p.clone(), vec![f64::NAN; n]);
-                    let pq = pool.install(|| direction_and_product(&op, &z, beta, &mut p, &mut q));
+                    let pq =
+                        pool.install(|| direction_and_product(None, &op, &z, beta, &mut p, &mut q));
                     let what = format!("{dims:?}, β {beta:?}, {threads} threads");
                     assert_eq!(pq.to_bits(), want_pq.to_bits(), "{what}: p·q");
                     for c in 0..n {
@@ -1978,29 +2153,42 @@ mod tests {
         assert!(err <= 1e-5 * scale, "err {err} scale {scale}");
     }
 
+    /// The same bits on any thread count: on rayon's parallel passes (a
+    /// grid of at least `PAR_MIN` cells) and on a two-thread team (problem
+    /// C's and the bubbling bed's grids, below it).
     #[test]
     fn multigrid_cg_is_independent_of_the_thread_count() {
-        let dims = [40, 40, 24];
-        assert!(dims.iter().product::<usize>() >= PAR_MIN);
-        let solve = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
-                let mut sys = PressureSystem::new(dims, PressureSolver::MultigridCg).unwrap();
-                operator(&mut sys, [2.5e-3; 3]);
-                assert!(sys.prepare());
-                let b = rhs(sys.op.len());
-                let mut x = vec![0.0; b.len()];
-                let out = sys.solve(&b, &mut x, &CONTROL);
-                assert!(out.converged, "{out:?}");
-                (out.iterations, x)
-            })
-        };
-        let (i1, x1) = solve(1);
-        let (i3, x3) = solve(3);
-        assert_eq!(i1, i3);
-        assert!(x1.iter().zip(&x3).all(|(a, b)| a.to_bits() == b.to_bits()));
+        let large = [40, 40, 24];
+        assert!(large.iter().product::<usize>() >= PAR_MIN);
+        for (dims, many) in [(large, 3), ([15, 15, 40], 2), ([24, 24, 14], 3)] {
+            let n: usize = dims.iter().product();
+            assert!(n >= PAR_MIN || (TEAM_SOLVE_MIN..PAR_MIN).contains(&n));
+            let (i1, x1) = solve_on_threads(dims, 1);
+            let (im, xm) = solve_on_threads(dims, many);
+            assert_eq!(i1, im, "{dims:?}");
+            assert!(
+                x1.iter().zip(&xm).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{dims:?}"
+            );
+        }
+    }
+
+    /// Iterations and solution of the multigrid CG solve of [`operator`]
+    /// and [`rhs`] on `dims` cells, on a pool of `threads`.
+    fn solve_on_threads(dims: [usize; 3], threads: usize) -> (usize, Vec<f64>) {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sys = PressureSystem::new(dims, PressureSolver::MultigridCg).unwrap();
+            operator(&mut sys, [2.5e-3; 3]);
+            assert!(sys.prepare());
+            let b = rhs(sys.op.len());
+            let mut x = vec![0.0; b.len()];
+            let out = sys.solve(&b, &mut x, &CONTROL);
+            assert!(out.converged, "{out:?}");
+            (out.iterations, x)
+        })
     }
 }

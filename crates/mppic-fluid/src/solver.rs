@@ -1433,7 +1433,7 @@ impl FaceSet {
             let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
             // r̂·r of the current r: computed here once, then by the last
             // update of each iteration, as it writes r.
-            let mut rho_new = dot(rhat, r);
+            let mut rho_new = dot(None, rhat, r);
             // Every dot product and max below is taken, chunk by chunk, by
             // the loop that wrote its vector ([`reduce_chunks_mut`]): the
             // same values, bit for bit, as separate passes of `dot` and

@@ -7,17 +7,20 @@ mod common;
 
 use mppic_core::simulation::Simulation;
 
-/// 40 steps of the resting bed with stress, the predictor and force chains,
-/// the parcels and the fluid state after them.
-fn run(threads: usize) -> (mppic_particles::Parcels, Vec<f64>) {
+/// `steps` steps of `case` on `threads` threads: the parcels and the fluid
+/// pressure after them.
+fn run(
+    case: &mppic_core::CaseFile,
+    steps: usize,
+    threads: usize,
+) -> (mppic_particles::Parcels, Vec<f64>) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .expect("thread pool");
     pool.install(|| {
-        let case = common::resting_bed(&common::stress("ForceChain"));
-        let mut sim = Simulation::new(case).expect("sets up");
-        for _ in 0..40 {
+        let mut sim = Simulation::new(case.clone()).expect("sets up");
+        for _ in 0..steps {
             sim.step().expect("steps");
         }
         (
@@ -27,13 +30,38 @@ fn run(threads: usize) -> (mppic_particles::Parcels, Vec<f64>) {
     })
 }
 
+/// 40 steps of the resting bed with stress, the predictor and force chains
+/// on 4 × 4 × 20 cells, and 15 of a looser bed (θp 0.3, 40,000 parcels)
+/// widened to 16 × 16 × 20 cells: a grid of 5,120 cells, too small for
+/// rayon's parallel fluid passes, whose outer iterations run on a
+/// two-thread team.
 #[test]
 fn same_bits_for_one_two_and_three_threads() {
-    let (parcels_1, pressure_1) = run(1);
+    let stress = common::stress("ForceChain");
+    let narrow = common::resting_bed(&stress);
+    let wide = common::bed_text(&stress, "")
+        .replace(
+            "cells: (4, 4, 20), size: (0.04, 0.04, 0.20)",
+            "cells: (16, 16, 20), size: (0.16, 0.16, 0.20)",
+        )
+        .replace(
+            "max: (0.04, 0.04, 0.10), volume_fraction: 0.58,\n               parcels: 8000",
+            "max: (0.16, 0.16, 0.10), volume_fraction: 0.3,\n               parcels: 40000",
+        );
+    let wide = common::parse(&wide, "wide-bed.ron");
+    assert_eq!(wide.domain.cells, [16, 16, 20]);
+    assert_eq!(wide.initial.len(), 1);
+    for (case, steps) in [(narrow, 40), (wide, 15)] {
+        same_bits(&case, steps);
+    }
+}
+
+fn same_bits(case: &mppic_core::CaseFile, steps: usize) {
+    let (parcels_1, pressure_1) = run(case, steps, 1);
     // The bed has moved (a test of a run that stood still proves nothing).
     assert!(parcels_1.velocity.iter().any(|v| v.length() > 1e-6));
     for threads in [2, 3] {
-        let (parcels, pressure) = run(threads);
+        let (parcels, pressure) = run(case, steps, threads);
         assert!(
             parcels == parcels_1,
             "parcels differ with {threads} threads"

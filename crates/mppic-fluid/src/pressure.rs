@@ -42,6 +42,12 @@ const TEAM_MIN: usize = 1000;
 /// 2.12–2.26 without.
 const TEAM_SOLVE_MIN: usize = 4096;
 
+/// Whether a solve on `n` cells takes a team, when there are two threads:
+/// from [`TEAM_SOLVE_MIN`] cells to below [`PAR_MIN`].
+pub(crate) fn team_serves_solve(n: usize) -> bool {
+    (TEAM_SOLVE_MIN..PAR_MIN).contains(&n)
+}
+
 /// The team, if `team` is one and a pass of `n` cells is in its range.
 fn team_for(team: Option<&Team>, n: usize) -> Option<&Team> {
     team.filter(|_| (TEAM_MIN..PAR_MIN).contains(&n))
@@ -993,15 +999,28 @@ impl Multigrid {
 }
 
 /// `f(offset, a_chunk, b_chunk)` over fixed chunks of two equally long
-/// vectors, in parallel on long vectors.
-pub(crate) fn for_chunks_mut2<F>(a: &mut [f64], b: &mut [f64], f: F)
+/// vectors, in parallel on long vectors, in two halves of chunks on `team`
+/// when it serves their length.
+pub(crate) fn for_chunks_mut2<F>(team: Option<&Team>, a: &mut [f64], b: &mut [f64], f: F)
 where
     F: Fn(usize, &mut [f64], &mut [f64]) + Sync,
 {
     assert_eq!(a.len(), b.len());
-    if a.len() < PAR_MIN {
-        for (c, (ca, cb)) in a.chunks_mut(CHUNK).zip(b.chunks_mut(CHUNK)).enumerate() {
-            f(c * CHUNK, ca, cb);
+    let n = a.len();
+    if n < PAR_MIN {
+        let run = |off: usize, a: &mut [f64], b: &mut [f64]| {
+            for (c, (ca, cb)) in a.chunks_mut(CHUNK).zip(b.chunks_mut(CHUNK)).enumerate() {
+                f(off + c * CHUNK, ca, cb);
+            }
+        };
+        match team_for(team, n) {
+            Some(team) => {
+                let at = chunk_split(n) * CHUNK;
+                let ((a0, a1), (b0, b1)) = (a.split_at_mut(at), b.split_at_mut(at));
+                let run = &run;
+                team.join(|| run(0, a0, b0), || run(at, a1, b1));
+            }
+            None => run(0, a, b),
         }
     } else {
         a.par_chunks_mut(CHUNK)
@@ -1190,13 +1209,15 @@ impl Reduce {
 }
 
 /// `body(offset, chunks)` on the fixed chunks of `M` equally long vectors,
-/// in parallel on long vectors, each chunk returning `N` values that are
-/// reduced as `reduce` says, in chunk order. A loop that writes a vector
-/// and a dot product or max of what it wrote thus read each chunk once,
-/// while it is in cache, with the bits of the separate [`dot`] and
-/// [`chunked_max`]. `partials` is scratch for the parallel case (no
-/// thread-local state, so a reduction may run inside another).
+/// in parallel on long vectors (in two halves of chunks on `team` when it
+/// serves their length), each chunk returning `N` values that are reduced
+/// as `reduce` says, in chunk order. A loop that writes a vector and a dot
+/// product or max of what it wrote thus read each chunk once, while it is
+/// in cache, with the bits of the separate [`dot`] and of a separate max.
+/// `partials` is scratch for the parallel cases (no thread-local state, so
+/// a reduction may run inside another).
 pub(crate) fn reduce_chunks_mut<const M: usize, const N: usize>(
+    team: Option<&Team>,
     vectors: [&mut [f64]; M],
     partials: &mut Vec<f64>,
     reduce: [Reduce; N],
@@ -1216,7 +1237,19 @@ pub(crate) fn reduce_chunks_mut<const M: usize, const N: usize>(
     let fold = |acc: [f64; N], v: &[f64]| -> [f64; N] {
         std::array::from_fn(|k| reduce[k].combine(acc[k], v[k]))
     };
-    if n < PAR_MIN {
+    if let Some(team) = team_for(team, n) {
+        partials.resize(chunks * N, 0.0);
+        let mid = chunk_split(n);
+        let (lo, hi) = partials.split_at_mut(mid * N);
+        let each = |first: usize, out: &mut [f64]| {
+            for (c, out) in out.chunks_mut(N).enumerate() {
+                let c = first + c;
+                out.copy_from_slice(&body(c * CHUNK, chunk(c)));
+            }
+        };
+        team.join(|| each(0, lo), || each(mid, hi));
+        partials.chunks(N).fold([0.0; N], fold)
+    } else if n < PAR_MIN {
         (0..chunks).fold([0.0; N], |acc, c| fold(acc, &body(c * CHUNK, chunk(c))))
     } else {
         partials.resize(chunks * N, 0.0);
@@ -1228,14 +1261,27 @@ pub(crate) fn reduce_chunks_mut<const M: usize, const N: usize>(
     }
 }
 
-/// `f(offset, chunk)` over fixed chunks of `v`, in parallel on long vectors.
-pub(crate) fn for_chunks_mut<F>(v: &mut [f64], f: F)
+/// `f(offset, chunk)` over fixed chunks of `v`, in parallel on long
+/// vectors, in two halves of chunks on `team` when it serves their length.
+pub(crate) fn for_chunks_mut<F>(team: Option<&Team>, v: &mut [f64], f: F)
 where
     F: Fn(usize, &mut [f64]) + Sync,
 {
-    if v.len() < PAR_MIN {
-        for (c, ch) in v.chunks_mut(CHUNK).enumerate() {
-            f(c * CHUNK, ch);
+    let n = v.len();
+    if n < PAR_MIN {
+        let run = |off: usize, v: &mut [f64]| {
+            for (c, ch) in v.chunks_mut(CHUNK).enumerate() {
+                f(off + c * CHUNK, ch);
+            }
+        };
+        match team_for(team, n) {
+            Some(team) => {
+                let at = chunk_split(n) * CHUNK;
+                let (v0, v1) = v.split_at_mut(at);
+                let run = &run;
+                team.join(|| run(0, v0), || run(at, v1));
+            }
+            None => run(0, v),
         }
     } else {
         v.par_chunks_mut(CHUNK)
@@ -1631,16 +1677,16 @@ impl PressureSystem {
     /// same bits as on one thread.
     pub fn solve(&mut self, b: &[f64], x: &mut [f64], control: &SolverControl) -> SolveOutcome {
         let n = self.op.len();
-        if self.chol.is_none()
-            && rayon::current_num_threads() > 1
-            && (TEAM_SOLVE_MIN..PAR_MIN).contains(&n)
-        {
+        if self.chol.is_none() && rayon::current_num_threads() > 1 && team_serves_solve(n) {
             return with_team(|team| self.solve_on(Some(team), b, x, control));
         }
         self.solve_on(None, b, x, control)
     }
 
-    fn solve_on(
+    /// [`PressureSystem::solve`] on the caller's `team` (for a caller that
+    /// runs a whole loop of solves on one); passes are split as its
+    /// sizes say, and the bits are those of [`PressureSystem::solve`].
+    pub(crate) fn solve_on(
         &mut self,
         team: Option<&Team>,
         b: &[f64],
@@ -1817,25 +1863,47 @@ mod tests {
     /// where the chunks run in parallel, on one and on two threads.
     #[test]
     fn fused_reductions_are_the_separate_passes_bit_for_bit() {
-        for n in [1, 5, CHUNK, 3 * CHUNK + 7, PAR_MIN + 3 * CHUNK + 5] {
+        // Lengths in the team's range have three to seven chunks: a sum
+        // of their partials in any other grouping than chunk order shows.
+        let teamed = [
+            3 * CHUNK + 7,
+            4 * CHUNK + 1000,
+            5 * CHUNK + 13,
+            7 * CHUNK + 99,
+        ];
+        for n in [1, 5, 2000, CHUNK, PAR_MIN + 3 * CHUNK + 5]
+            .into_iter()
+            .chain(teamed)
+        {
+            // b grows along the vector and changes sign from chunk to
+            // chunk, so the chunks' partials differ in size and sign, and
+            // their sum rounds differently in another order or grouping
+            // (checked by hand for the halves' grouping and for the reverse
+            // order at these lengths).
             let a: Vec<f64> = (0..n)
                 .map(|i| ((i * 7919) % 1013) as f64 * 1e-3 - 0.4)
                 .collect();
             let b: Vec<f64> = (0..n)
-                .map(|i| ((i * 104729) % 997) as f64 * 3e-3 - 1.1)
+                .map(|i| {
+                    let sign = if (i / CHUNK).is_multiple_of(2) { 1.0 } else { -1.3 };
+                    (((i * 104729) % 997) as f64 * 3e-3 - 1.1) * (1.0 + i as f64 * 1e-3) * sign
+                })
                 .collect();
             // Separate passes: y = a − 0.3 b, then y·b and max |y|.
             let y: Vec<f64> = a.iter().zip(&b).map(|(a, b)| a - 0.3 * b).collect();
             let want_dot = dot(None, &y, &b);
             let want_max = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            for threads in [1, 2] {
+            // One and two threads, and two on a team (which splits the
+            // lengths from TEAM_MIN to PAR_MIN).
+            for (threads, teamed) in [(1, false), (2, false), (2, true)] {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
                     .unwrap();
                 let (mut x, mut partials) = (a.clone(), Vec::new());
-                let [got_dot, got_max] = pool.install(|| {
+                let mut fused = |team: Option<&Team>| {
                     reduce_chunks_mut(
+                        team,
                         [&mut x],
                         &mut partials,
                         [Reduce::Sum, Reduce::Max],
@@ -1848,6 +1916,10 @@ mod tests {
                             [dot_chunk(xc, &b[o..o + xc.len()]), m]
                         },
                     )
+                };
+                let [got_dot, got_max] = pool.install(|| match teamed {
+                    true => with_team(|team| fused(Some(team))),
+                    false => fused(None),
                 });
                 assert_eq!(x, y, "n {n}");
                 assert_eq!(

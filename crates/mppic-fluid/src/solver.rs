@@ -5,9 +5,10 @@ use faer::sparse::{SparseRowMat, SymbolicSparseRowMat};
 use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Side};
 
 use crate::pressure::{
-    dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut, PressureSystem, Reduce,
-    SolveOutcome,
+    dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut, team_serves_solve,
+    PressureSystem, Reduce, SolveOutcome, PAR_MIN,
 };
+use crate::team::{with_team, Team};
 use crate::{
     Coupling, CouplingView, FluidError, FluidProperties, FluidSettings, FluidState, PackedCoupling,
     StepReport, VelocityCorrection,
@@ -769,82 +770,18 @@ impl FluidSolver {
             clamped_faces: clamped,
             converged: false,
         };
-        let mut all_solves_ok = pressure_ok;
-        let blend = self.settings.convection_blend;
-        // ‖b‖ of the first pressure correction: every later correction is
-        // solved to the divergence the first one may leave (relative
-        // tolerance × this), not to its own, smaller, right-hand side.
-        let mut first_rhs_norm = f64::NAN;
-        for outer in 1..=self.settings.outer_iterations.max(1) {
-            report.outer_iterations = outer;
-            // Momentum with the current pressure → u*, the three components
-            // at once (independent systems).
-            let momentum_control = &self.settings.momentum;
-            let pressure = state.pressure.as_slice();
-            let solved = each_component(&mut self.sets, &mut state.velocity, |set, u| {
-                // After the first outer iteration the last residual check
-                // already built ∇p, the right-hand side and the residual for
-                // this u and p.
-                let fresh = match set.fresh {
-                    Some(fresh) => fresh,
-                    None => set.residual(pressure, u, blend),
-                };
-                set.solve_momentum(u, fresh, momentum_control)
-            });
-            for (a, (it, ok)) in solved.into_iter().enumerate() {
-                report.momentum_iterations[a] += it;
-                all_solves_ok &= ok;
-            }
-            // Continuity of the mixture volume → pressure correction.
-            let mut outcome = self.correct_pressure(&views, state, &mut first_rhs_norm);
-            report.pressure_iterations += outcome.iterations;
-            let mut corrections_converged = outcome.converged;
-            if outcome.residual.is_finite()
-                && self.settings.velocity_correction == VelocityCorrection::NeighbourCorrector
-            {
-                // PISO's second corrector: the neighbour part of the
-                // velocity correction, then continuity again, whose particle
-                // flows must see the corrected pressure's gradient.
-                let (p_corr, pressure) = (&self.p_corr, state.pressure.as_slice());
-                each_component(&mut self.sets, &mut state.velocity, |set, u| {
-                    set.pressure_gradient(pressure);
-                    set.add_neighbour_correction(u, p_corr)
-                });
-                outcome = self.correct_pressure(&views, state, &mut first_rhs_norm);
-                report.pressure_iterations += outcome.iterations;
-                corrections_converged &= outcome.converged;
-            }
-            report.pressure_residual = if first_rhs_norm > 0.0 {
-                outcome.residual / first_rhs_norm
-            } else {
-                0.0
-            };
-            let pressure_converged = corrections_converged && pressure_ok;
-            if !outcome.residual.is_finite() {
-                return Err(FluidError::Diverged { outer });
-            }
-            // Outer residual with the corrected fields.
-            let mut num = 0.0f64;
-            let mut den = 0.0f64;
-            let pressure = state.pressure.as_slice();
-            let residuals = each_component(&mut self.sets, &mut state.velocity, |set, u| {
-                set.residual(pressure, u, blend)
-            });
-            for fresh in residuals {
-                num = num.max(fresh.max_unknown_residual);
-                den = den.max(fresh.scale);
-            }
-            report.momentum_residual = if den > 0.0 { num / den } else { 0.0 };
-            if !report.momentum_residual.is_finite() {
-                return Err(FluidError::Diverged { outer });
-            }
-            if report.momentum_residual <= self.settings.outer_tolerance && pressure_converged {
-                report.converged = all_solves_ok;
-                break;
-            }
-            if outer == self.settings.outer_iterations.max(1) {
-                report.converged = false;
-            }
+        // On two threads, a grid too small for rayon's parallel passes runs
+        // the outer iterations on a team: the three components one after
+        // another, each pass split between this thread and a spinning
+        // helper, instead of the components side by side on rayon's
+        // threads (three on two) with a wake-up per pass. Same bits.
+        let on_team = rayon::current_num_threads() > 1
+            && team_serves_solve(self.p_corr.len())
+            && self.sets.iter().all(|set| set.a_p.len() < PAR_MIN);
+        if on_team {
+            with_team(|team| self.outer_loop(Some(team), &views, state, pressure_ok, &mut report))?;
+        } else {
+            self.outer_loop(None, &views, state, pressure_ok, &mut report)?;
         }
         // Final continuity and the pressure gradient on every face.
         self.divergences(&views, state);
@@ -863,12 +800,105 @@ impl FluidSolver {
         Ok(report)
     }
 
+    /// The outer iterations of [`FluidSolver::step_with`] after the
+    /// assembly: momentum, pressure corrections and the outer residual,
+    /// until it converges or the iteration cap; each component's passes
+    /// split on `team` when one is given.
+    fn outer_loop(
+        &mut self,
+        team: Option<&Team>,
+        views: &[CouplingView<'_>; 3],
+        state: &mut FluidState,
+        pressure_ok: bool,
+        report: &mut StepReport,
+    ) -> Result<(), FluidError> {
+        let mut all_solves_ok = pressure_ok;
+        let blend = self.settings.convection_blend;
+        // ‖b‖ of the first pressure correction: every later correction is
+        // solved to the divergence the first one may leave (relative
+        // tolerance × this), not to its own, smaller, right-hand side.
+        let mut first_rhs_norm = f64::NAN;
+        for outer in 1..=self.settings.outer_iterations.max(1) {
+            report.outer_iterations = outer;
+            // Momentum with the current pressure → u*, the three components
+            // at once (independent systems).
+            let momentum_control = &self.settings.momentum;
+            let pressure = state.pressure.as_slice();
+            let solved = each_component(team, &mut self.sets, &mut state.velocity, |set, u| {
+                // After the first outer iteration the last residual check
+                // already built ∇p, the right-hand side and the residual for
+                // this u and p.
+                let fresh = match set.fresh {
+                    Some(fresh) => fresh,
+                    None => set.residual(team, pressure, u, blend),
+                };
+                set.solve_momentum(team, u, fresh, momentum_control)
+            });
+            for (a, (it, ok)) in solved.into_iter().enumerate() {
+                report.momentum_iterations[a] += it;
+                all_solves_ok &= ok;
+            }
+            // Continuity of the mixture volume → pressure correction.
+            let mut outcome = self.correct_pressure(team, views, state, &mut first_rhs_norm);
+            report.pressure_iterations += outcome.iterations;
+            let mut corrections_converged = outcome.converged;
+            if outcome.residual.is_finite()
+                && self.settings.velocity_correction == VelocityCorrection::NeighbourCorrector
+            {
+                // PISO's second corrector: the neighbour part of the
+                // velocity correction, then continuity again, whose particle
+                // flows must see the corrected pressure's gradient.
+                let (p_corr, pressure) = (&self.p_corr, state.pressure.as_slice());
+                each_component(team, &mut self.sets, &mut state.velocity, |set, u| {
+                    set.pressure_gradient(team, pressure);
+                    set.add_neighbour_correction(team, u, p_corr)
+                });
+                outcome = self.correct_pressure(team, views, state, &mut first_rhs_norm);
+                report.pressure_iterations += outcome.iterations;
+                corrections_converged &= outcome.converged;
+            }
+            report.pressure_residual = if first_rhs_norm > 0.0 {
+                outcome.residual / first_rhs_norm
+            } else {
+                0.0
+            };
+            let pressure_converged = corrections_converged && pressure_ok;
+            if !outcome.residual.is_finite() {
+                return Err(FluidError::Diverged { outer });
+            }
+            // Outer residual with the corrected fields.
+            let mut num = 0.0f64;
+            let mut den = 0.0f64;
+            let pressure = state.pressure.as_slice();
+            let residuals = each_component(team, &mut self.sets, &mut state.velocity, |set, u| {
+                set.residual(team, pressure, u, blend)
+            });
+            for fresh in residuals {
+                num = num.max(fresh.max_unknown_residual);
+                den = den.max(fresh.scale);
+            }
+            report.momentum_residual = if den > 0.0 { num / den } else { 0.0 };
+            if !report.momentum_residual.is_finite() {
+                return Err(FluidError::Diverged { outer });
+            }
+            if report.momentum_residual <= self.settings.outer_tolerance && pressure_converged {
+                report.converged = all_solves_ok;
+                break;
+            }
+            if outer == self.settings.outer_iterations.max(1) {
+                report.converged = false;
+            }
+        }
+        Ok(())
+    }
+
     /// One pressure correction: p' from the continuity of the mixture
     /// volume at the current velocities (the 7-point operator of
     /// `docs/pressure-equation.md`), then u −= d ∇p' on every face set and
     /// p += p'. Leaves p' in `p_corr`.
     fn correct_pressure(
         &mut self,
+        team: Option<&Team>,
         views: &[CouplingView<'_>; 3],
         state: &mut FluidState,
         first_rhs_norm: &mut f64,
@@ -881,11 +911,13 @@ impl FluidSolver {
         }
         self.p_corr.fill(0.0);
         let control = correction_control(&self.settings.pressure, &self.div, first_rhs_norm);
-        let outcome = self.pressure.solve(&self.div, &mut self.p_corr, &control);
+        let outcome = self
+            .pressure
+            .solve_on(team, &self.div, &mut self.p_corr, &control);
         if outcome.residual.is_finite() {
             let p_corr = &self.p_corr;
-            each_component(&mut self.sets, &mut state.velocity, |set, u| {
-                set.correct(u, p_corr)
+            each_component(team, &mut self.sets, &mut state.velocity, |set, u| {
+                set.correct(team, u, p_corr)
             });
             for (p, dp) in state.pressure.as_mut_slice().iter_mut().zip(&self.p_corr) {
                 *p += dp;
@@ -1049,11 +1081,13 @@ impl FluidSolver {
 const LATER_CORRECTION_SHARE: f64 = 0.1;
 
 /// Runs `work` on the three face sets, each with its velocity component,
-/// the three at once on rayon's threads: the momentum systems of x, y and z
-/// share nothing they write, and each runs its own work in order, so the
-/// results are the same bits for any thread count. Results come back in
-/// axis order.
+/// the three at once on rayon's threads, or one after another when the
+/// outer loop runs on a `team` (whose passes `work` splits): the momentum
+/// systems of x, y and z share nothing they write, and each runs its own
+/// work in order, so the results are the same bits for any thread count.
+/// Results come back in axis order.
 fn each_component<R: Send>(
+    team: Option<&Team>,
     sets: &mut [FaceSet; 3],
     velocity: &mut mppic_grid::FaceFields,
     work: impl Fn(&mut FaceSet, &mut [f64]) -> R + Sync,
@@ -1064,6 +1098,11 @@ fn each_component<R: Send>(
         velocity.y.as_mut_slice(),
         velocity.z.as_mut_slice(),
     );
+    if team.is_some() {
+        // The team's helper spins for the passes of each component (whose
+        // work gets the team), so the components run one after another.
+        return [work(set_x, u_x), work(set_y, u_y), work(set_z, u_z)];
+    }
     join3(
         || work(set_x, u_x),
         || work(set_y, u_y),
@@ -1285,11 +1324,11 @@ impl FaceSet {
     }
 
     /// ∇p on the unknown nodes from cell pressures and boundary pressures.
-    fn pressure_gradient(&mut self, p: &[f64]) {
+    fn pressure_gradient(&mut self, team: Option<&Team>, p: &[f64]) {
         let inv_h = 1.0 / self.h;
         let mut grad = std::mem::take(&mut self.grad);
         let this = &*self;
-        for_chunks_mut(&mut grad, |o, gc| {
+        for_chunks_mut(team, &mut grad, |o, gc| {
             for (t, g) in gc.iter_mut().enumerate() {
                 *g = this.gradient_at(p, o + t, inv_h);
             }
@@ -1406,6 +1445,7 @@ impl FaceSet {
     /// left in `work[0]` for this u and p. Returns (iterations, converged).
     fn solve_momentum(
         &mut self,
+        team: Option<&Team>,
         u: &mut [f64],
         fresh: FreshResidual,
         control: &crate::SolverControl,
@@ -1433,7 +1473,7 @@ impl FaceSet {
             let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
             // r̂·r of the current r: computed here once, then by the last
             // update of each iteration, as it writes r.
-            let mut rho_new = dot(None, rhat, r);
+            let mut rho_new = dot(team, rhat, r);
             // Every dot product and max below is taken, chunk by chunk, by
             // the loop that wrote its vector ([`reduce_chunks_mut`]): the
             // same values, bit for bit, as separate passes of `dot` and
@@ -1446,7 +1486,7 @@ impl FaceSet {
                 let beta = (rho_new / rho) * (alpha / omega);
                 rho = rho_new;
                 let (rr, vv) = (&*r, &*v);
-                for_chunks_mut2(p, yz, |o, pc, yc| {
+                for_chunks_mut2(team, p, yz, |o, pc, yc| {
                     for t in 0..pc.len() {
                         let i = o + t;
                         pc[t] = rr[i] + beta * (pc[t] - omega * vv[i]);
@@ -1456,7 +1496,7 @@ impl FaceSet {
                 // v = A y, and r̂·v.
                 let (yy, hat) = (&*yz, &*rhat);
                 let [rv] =
-                    reduce_chunks_mut([&mut **v], &mut partials, [Reduce::Sum], |o, [vc]| {
+                    reduce_chunks_mut(team, [&mut **v], &mut partials, [Reduce::Sum], |o, [vc]| {
                         self.apply_rows(yy, o, vc);
                         [dot_chunk(&hat[o..o + vc.len()], vc)]
                     });
@@ -1468,6 +1508,7 @@ impl FaceSet {
                 // vector of y (each y read before its z is written).
                 let vv = &*v;
                 let [s_max] = reduce_chunks_mut(
+                    team,
                     [&mut *u, &mut **r, &mut **yz],
                     &mut partials,
                     [Reduce::Max],
@@ -1491,6 +1532,7 @@ impl FaceSet {
                 // t = A z, t·t and t·s.
                 let (zz, ss) = (&*yz, &*r);
                 let [tt, ts] = reduce_chunks_mut(
+                    team,
                     [&mut **t],
                     &mut partials,
                     [Reduce::Sum, Reduce::Sum],
@@ -1503,6 +1545,7 @@ impl FaceSet {
                 // u += ω z; r = s − ω t, in r; max |r| and r̂·r.
                 let (zz, tv, hat) = (&*yz, &*t, &*rhat);
                 let [r_max, rho_next] = reduce_chunks_mut(
+                    team,
                     [&mut *u, &mut **r],
                     &mut partials,
                     [Reduce::Max, Reduce::Sum],
@@ -1534,9 +1577,9 @@ impl FaceSet {
     }
 
     /// u ← u − d ∇p′ on the unknown nodes (p′ = 0 on pressure boundaries).
-    fn correct(&self, u: &mut [f64], p_corr: &[f64]) {
+    fn correct(&self, team: Option<&Team>, u: &mut [f64], p_corr: &[f64]) {
         let inv_h = 1.0 / self.h;
-        for_chunks_mut(u, |o, uc| {
+        for_chunks_mut(team, u, |o, uc| {
             for (t, ui) in uc.iter_mut().enumerate() {
                 if let Some(c) = self.correction_at(p_corr, o + t, inv_h) {
                     *ui -= c;
@@ -1577,7 +1620,7 @@ impl FaceSet {
     /// (A the momentum matrix, whose off-diagonal entries are −a_nb), so that
     /// a second pressure correction can restore continuity. Fixed nodes do
     /// not move. Uses the first BiCGSTAB work vector.
-    fn add_neighbour_correction(&mut self, u: &mut [f64], p_corr: &[f64]) {
+    fn add_neighbour_correction(&mut self, team: Option<&Team>, u: &mut [f64], p_corr: &[f64]) {
         let mut w = std::mem::take(&mut self.work);
         {
             let [first, ..] = &mut w;
@@ -1585,7 +1628,7 @@ impl FaceSet {
             // a zero vector), 0 on fixed nodes.
             let inv_h = 1.0 / self.h;
             let this = &*self;
-            for_chunks_mut(first, |o, dc| {
+            for_chunks_mut(team, first, |o, dc| {
                 for (t, du) in dc.iter_mut().enumerate() {
                     *du = match this.correction_at(p_corr, o + t, inv_h) {
                         Some(c) => 0.0 - c,
@@ -1595,7 +1638,7 @@ impl FaceSet {
             });
             // (A u')_row where it is used: no vector of A u' is stored.
             let du = &*first;
-            for_chunks_mut(u, |o, uc| {
+            for_chunks_mut(team, u, |o, uc| {
                 for (t, ui) in uc.iter_mut().enumerate() {
                     let idx = o + t;
                     if this.kind[idx] != NodeKind::Fixed {
@@ -1612,13 +1655,19 @@ impl FaceSet {
     /// One pass builds ∇p in `grad`, the right-hand side in `rhs` and
     /// rhs − A u in `work[0]`, and leaves in `fresh` what the next
     /// [`FaceSet::solve_momentum`] from the same u and p starts from.
-    fn residual(&mut self, p: &[f64], u: &[f64], blend: f64) -> FreshResidual {
+    fn residual(&mut self, team: Option<&Team>, p: &[f64], u: &[f64], blend: f64) -> FreshResidual {
         let mut w = std::mem::take(&mut self.work);
         let mut grad = std::mem::take(&mut self.grad);
         let mut rhs = std::mem::take(&mut self.rhs);
         let mut partials = std::mem::take(&mut self.partials);
-        let [all, num, scale] =
-            self.residual_pass(p, u, blend, [&mut grad, &mut rhs, &mut w[0]], &mut partials);
+        let [all, num, scale] = self.residual_pass(
+            team,
+            p,
+            u,
+            blend,
+            [&mut grad, &mut rhs, &mut w[0]],
+            &mut partials,
+        );
         self.partials = partials;
         self.rhs = rhs;
         self.grad = grad;
@@ -1640,6 +1689,7 @@ impl FaceSet {
     /// matrix row, computed while its row is at hand.
     fn residual_pass(
         &self,
+        team: Option<&Team>,
         p: &[f64],
         u: &[f64],
         blend: f64,
@@ -1648,6 +1698,7 @@ impl FaceSet {
     ) -> [f64; 3] {
         let inv_h = 1.0 / self.h;
         reduce_chunks_mut(
+            team,
             out,
             partials,
             [Reduce::Max, Reduce::Max, Reduce::Max],

@@ -671,7 +671,9 @@ where
             let mid = chunk_split(n);
             let (lo, hi) = p.split_at_mut(mid);
             let f = &f;
-            team.join(
+            team.halves(
+                mid * CHUNK,
+                n - mid * CHUNK,
                 || lo.iter_mut().enumerate().for_each(|(c, v)| *v = f(c)),
                 || hi.iter_mut().enumerate().for_each(|(c, v)| *v = f(mid + c)),
             );
@@ -1018,7 +1020,7 @@ where
                 let at = chunk_split(n) * CHUNK;
                 let ((a0, a1), (b0, b1)) = (a.split_at_mut(at), b.split_at_mut(at));
                 let run = &run;
-                team.join(|| run(0, a0, b0), || run(at, a1, b1));
+                team.halves(at, n - at, || run(0, a0, b0), || run(at, a1, b1));
             }
             None => run(0, a, b),
         }
@@ -1129,7 +1131,9 @@ fn update_and_norm(
                 let (r0, r1) = r.split_at_mut(at);
                 let (v0, v1) = part.split_at_mut(mid);
                 let chunks = &chunks;
-                team.join(
+                team.halves(
+                    at,
+                    n - at,
                     || chunks(x0, r0, &p[..at], &q[..at], v0),
                     || chunks(x1, r1, &p[at..], &q[at..], v1),
                 );
@@ -1247,7 +1251,8 @@ pub(crate) fn reduce_chunks_mut<const M: usize, const N: usize>(
                 out.copy_from_slice(&body(c * CHUNK, chunk(c)));
             }
         };
-        team.join(|| each(0, lo), || each(mid, hi));
+        let at = mid * CHUNK;
+        team.halves(at, n - at, || each(0, lo), || each(mid, hi));
         partials.chunks(N).fold([0.0; N], fold)
     } else if n < PAR_MIN {
         (0..chunks).fold([0.0; N], |acc, c| fold(acc, &body(c * CHUNK, chunk(c))))
@@ -1279,7 +1284,7 @@ where
                 let at = chunk_split(n) * CHUNK;
                 let (v0, v1) = v.split_at_mut(at);
                 let run = &run;
-                team.join(|| run(0, v0), || run(at, v1));
+                team.halves(at, n - at, || run(0, v0), || run(at, v1));
             }
             None => run(0, v),
         }
@@ -1885,7 +1890,11 @@ mod tests {
                 .collect();
             let b: Vec<f64> = (0..n)
                 .map(|i| {
-                    let sign = if (i / CHUNK).is_multiple_of(2) { 1.0 } else { -1.3 };
+                    let sign = if (i / CHUNK).is_multiple_of(2) {
+                        1.0
+                    } else {
+                        -1.3
+                    };
                     (((i * 104729) % 997) as f64 * 3e-3 - 1.1) * (1.0 + i as f64 * 1e-3) * sign
                 })
                 .collect();

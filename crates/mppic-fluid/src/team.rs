@@ -118,6 +118,22 @@ impl Team {
         }
     }
 
+    /// Runs the two halves of a split pass, `first` over `first_len` cells
+    /// and `second` over `second_len`: the longer here and the shorter on
+    /// the helper, which starts it a hand-over later (a split at a fixed
+    /// reduction chunk is seldom even).
+    pub(crate) fn halves<A, B>(&self, first_len: usize, second_len: usize, first: A, second: B)
+    where
+        A: FnOnce() + Send,
+        B: FnOnce() + Send,
+    {
+        if first_len >= second_len {
+            self.join(first, second);
+        } else {
+            self.join(second, first);
+        }
+    }
+
     /// The helper's loop: takes and runs posted jobs until the body ends.
     fn help(&self) {
         loop {
@@ -243,6 +259,17 @@ mod tests {
         });
         assert!(elsewhere, "no job ran on the helper in 20 s");
         assert_eq!(thread::current().id(), here);
+    }
+
+    #[test]
+    fn halves_runs_both_halves_whichever_is_longer() {
+        for (first_len, second_len) in [(3, 5), (5, 3), (4, 4)] {
+            let (mut first, mut second) = (0, 0);
+            pool(2).install(|| {
+                with_team(|team| team.halves(first_len, second_len, || first += 1, || second += 1))
+            });
+            assert_eq!((first, second), (1, 1));
+        }
     }
 
     #[test]

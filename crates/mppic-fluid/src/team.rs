@@ -151,9 +151,8 @@ pub(crate) struct Team {
     posted: AtomicPtr<Job>,
     /// Set when the team's body has returned: the helper leaves.
     finished: AtomicBool,
-    /// The thread running the team's body, which waits for the helper's
-    /// halves (a join the helper posts inside its half is never taken by
-    /// another thread, so it never waits).
+    /// The thread running the team's body, the only one that posts jobs
+    /// and so the only one that waits for the helper's halves.
     caller: Sleeper,
     /// The helper, which waits for posted jobs.
     helper: Sleeper,
@@ -187,8 +186,16 @@ impl Team {
         let job_ptr = (&raw const job).cast_mut();
         // A join inside a posted job (or inside `a` while the outer job
         // waits) finds the slot taken and runs its `b` here instead; so
-        // does every join once the helper has been found starved.
-        let posted = !self.starved.load(Ordering::Relaxed)
+        // does every join once the helper has been found starved, and
+        // every join on the helper itself (nobody else takes jobs), so
+        // that only the caller posts.
+        let on_helper = self
+            .helper
+            .thread
+            .get()
+            .is_some_and(|helper| helper.id() == thread::current().id());
+        let posted = !on_helper
+            && !self.starved.load(Ordering::Relaxed)
             && self
                 .posted
                 .compare_exchange(ptr::null_mut(), job_ptr, Ordering::SeqCst, Ordering::SeqCst)
@@ -204,8 +211,8 @@ impl Team {
                 .compare_exchange(job_ptr, ptr::null_mut(), Ordering::SeqCst, Ordering::SeqCst)
                 .is_ok();
         // Misses count once the helper has arrived (a rayon worker may take
-        // tens of microseconds to wake for it). Only the caller posts jobs
-        // the helper may take (see `caller`), so only it counts them.
+        // tens of microseconds to wake for it); only the caller posts, so
+        // only it counts them.
         if posted && self.helper.thread.get().is_some() {
             let missed = if taken_back {
                 self.missed.load(Ordering::Relaxed) + 1
@@ -263,7 +270,21 @@ impl Team {
 
     /// The helper's loop: takes and runs posted jobs until the body ends.
     fn help(&self) {
-        self.helper.thread.get_or_init(thread::current);
+        // Run on the caller's own thread (rayon runs a join's second job
+        // there when nobody stole it: after the body, or inside it if the
+        // body waited on some rayon work of its own), the helper would
+        // wait for the end of the body it is part of; it leaves at once,
+        // and the body's halves all run on the caller.
+        let here = thread::current();
+        if self
+            .caller
+            .thread
+            .get()
+            .is_some_and(|caller| caller.id() == here.id())
+        {
+            return;
+        }
+        self.helper.thread.get_or_init(|| here);
         loop {
             let job = self.posted.load(Ordering::SeqCst);
             if !job.is_null() {
@@ -305,7 +326,9 @@ impl Team {
 /// spins while `body` runs (if no worker is free, or the team stops
 /// sharing, `body`'s halves all run here, with the same results). Call it
 /// only where the pool has two or more threads, and where nothing else
-/// needs that worker meanwhile.
+/// needs that worker meanwhile; `body` should not wait on rayon work of
+/// its own, which would find the helper's worker busy (it stays correct:
+/// see [`Team::help`]).
 pub(crate) fn with_team<R: Send>(body: impl FnOnce(&Team) -> R + Send) -> R {
     let team = Team {
         posted: AtomicPtr::new(ptr::null_mut()),
@@ -452,6 +475,30 @@ mod tests {
         // The caller's one-instruction halves end before the helper, a
         // core away, can take the job: eight in a row come in microseconds.
         assert!(starved, "the team never stopped posting in 20 s");
+    }
+
+    /// A body that waits on rayon work of its own may run the helper's job
+    /// on its own thread; that must not wait for the body's end.
+    #[test]
+    fn a_body_that_uses_rayon_itself_ends() {
+        use rayon::prelude::*;
+        for threads in [1, 2] {
+            let sum = pool(threads).install(|| {
+                with_team(|team| {
+                    let mut total = 0u64;
+                    for round in 0..50u64 {
+                        let s: u64 = (0..10_000u64).into_par_iter().map(|i| i + round).sum();
+                        let (a, b) = team.join(|| s, || round);
+                        total += a + b;
+                    }
+                    total
+                })
+            });
+            let want: u64 = (0..50u64)
+                .map(|r| (0..10_000u64).sum::<u64>() + 10_000 * r + r)
+                .sum();
+            assert_eq!(sum, want, "{threads} threads");
+        }
     }
 
     #[test]

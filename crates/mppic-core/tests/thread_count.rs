@@ -48,9 +48,8 @@ fn same_bits_for_one_two_and_three_threads() {
             "max: (0.04, 0.04, 0.10), volume_fraction: 0.58,\n               parcels: 8000",
             "max: (0.16, 0.16, 0.10), volume_fraction: 0.3,\n               parcels: 40000",
         );
+    assert!(wide.contains("cells: (16, 16, 20)") && wide.contains("parcels: 40000"));
     let wide = common::parse(&wide, "wide-bed.ron");
-    assert_eq!(wide.domain.cells, [16, 16, 20]);
-    assert_eq!(wide.initial.len(), 1);
     for (case, steps) in [(narrow, 40), (wide, 15)] {
         same_bits(&case, steps);
     }

@@ -196,6 +196,8 @@ struct ChunkBook {
     /// Impulses by source (kg m/s).
     impulse: ParticleForces,
     reactions: Vec<Reaction>,
+    /// How many of the chunk's parcels left the box.
+    left: usize,
 }
 
 impl std::ops::AddAssign for ParticleForces {
@@ -1017,7 +1019,7 @@ impl Simulation {
     /// then in chunk order (the same bits for any thread count).
     fn update_parcels(&mut self) -> ParticleForces {
         let n = self.parcels.len();
-        self.outcome.clear();
+        // Every parcel's outcome is written below: only new slots need one.
         self.outcome.resize(n, MoveOutcome::Inside);
         let chunks = n.div_ceil(CHUNK);
         if self.chunk_books.len() < chunks {
@@ -1065,6 +1067,7 @@ impl Simulation {
             .for_each(|(c, (((pos, vel), out), book))| {
                 let mut impulse = ParticleForces::default();
                 book.reactions.clear();
+                book.left = 0;
                 // Blocks of DRAG_LANES parcels: gather each parcel's values,
                 // then the split update and the move in SIMD lanes (a short
                 // block repeats its last parcel), then each parcel's books
@@ -1152,7 +1155,9 @@ impl Simulation {
                         // Friction is the push of the boundary the bed rests on.
                         impulse.stress += mass * (u - split.drag_velocity - split.friction);
                         impulse.walls += mass * split.friction;
-                        if !matches!(outcome[k], MoveOutcome::Left { .. }) {
+                        if matches!(outcome[k], MoveOutcome::Left { .. }) {
+                            book.left += 1;
+                        } else {
                             impulse.walls += mass * (v[k] - u);
                         }
                         if react && split.contact != DVec3::ZERO {
@@ -1227,17 +1232,24 @@ impl Simulation {
         (out.given / self.dt, out.held / self.dt)
     }
 
-    /// Remove parcels that left; their mass goes to the outflow.
+    /// Remove parcels that left; their mass goes to the outflow. Only the
+    /// chunks of `update_parcels` that booked a leaver are walked.
     fn remove_exited(&mut self) -> usize {
         let mut left = 0;
-        let mut n = self.parcels.len();
-        // Walk backwards so swap_remove never moves an unvisited parcel.
-        while n > 0 {
-            n -= 1;
-            if let MoveOutcome::Left { .. } = self.outcome[n] {
-                self.ledger.outflow += self.parcels.parcel_mass(n, &self.species);
-                self.parcels.swap_remove(n);
-                left += 1;
+        let chunks = self.outcome.len().div_ceil(CHUNK);
+        // Walk backwards so swap_remove never moves an unvisited parcel:
+        // the chunks last to first, each from its end.
+        for c in (0..chunks).rev() {
+            if self.chunk_books[c].left == 0 {
+                continue;
+            }
+            let end = ((c + 1) * CHUNK).min(self.outcome.len());
+            for n in (c * CHUNK..end).rev() {
+                if let MoveOutcome::Left { .. } = self.outcome[n] {
+                    self.ledger.outflow += self.parcels.parcel_mass(n, &self.species);
+                    self.parcels.swap_remove(n);
+                    left += 1;
+                }
             }
         }
         left
@@ -1395,11 +1407,13 @@ impl Simulation {
                 .fold(0.0f64, |m, v| m.max(v.abs()))
         };
         let max_fluid = max_face(&self.fluid_state.velocity);
+        // The largest speed is the same whichever way the chunks split.
         let max_parcel = self
             .parcels
             .velocity
-            .iter()
-            .fold(0.0f64, |m, v| m.max(v.length()));
+            .par_chunks(CHUNK)
+            .map(|c| c.iter().fold(0.0f64, |m, v| m.max(v.length())))
+            .reduce(|| 0.0, f64::max);
         StepDiagnostics {
             step: self.step,
             time: self.time,
@@ -1449,7 +1463,14 @@ impl Simulation {
                 return Err(bad(name, format!("face {c:?}")));
             }
         }
-        if let Some(n) = self.parcels.velocity.iter().position(|v| !v.is_finite()) {
+        // The first such parcel, whichever way the search splits.
+        if let Some(n) = self
+            .parcels
+            .velocity
+            .par_iter()
+            .with_min_len(CHUNK)
+            .position_first(|v| !v.is_finite())
+        {
             return Err(bad(
                 "parcel velocity",
                 format!("parcel {n} at {:?}", self.parcels.position[n]),

@@ -361,7 +361,9 @@ pub fn cell_index_of(grid: &Grid, p: DVec3) -> usize {
 pub struct CellSort {
     cell_offsets: Vec<usize>,
     cell_of_parcel: Vec<u32>,
-    /// Next free sorted slot of each cell (u32: at most 2³² parcels).
+    /// Per block of parcels, the parcels of each cell in the block, then
+    /// the next free sorted slot of each cell for the block (u32: at most
+    /// 2³² parcels); `blocks × cells` long.
     cursor: Vec<u32>,
     /// For each sorted slot, the parcel that goes there.
     source: Vec<u32>,
@@ -392,6 +394,30 @@ fn permute<T: Copy + Default + Send + Sync>(from: &mut Vec<T>, into: &mut Vec<T>
 /// Parcels per chunk of the sort's parallel passes.
 const SORT_CHUNK: usize = 4096;
 
+/// The fewest parcels per block of [`CellSort::place`]'s parallel count.
+const PLACE_BLOCK_MIN: usize = 1 << 15;
+
+/// The sorted-slot array shared by [`CellSort::place`]'s blocks, each of
+/// which writes slots no other block writes.
+#[derive(Clone, Copy)]
+struct SlotWriter(*mut u32);
+
+// SAFETY: the blocks write disjoint slots (see `CellSort::place`).
+unsafe impl Send for SlotWriter {}
+unsafe impl Sync for SlotWriter {}
+
+impl SlotWriter {
+    /// Write `value` into slot `slot`.
+    ///
+    /// # Safety
+    /// `slot` must lie inside the array, and no other thread may access it
+    /// meanwhile.
+    #[inline]
+    unsafe fn write(self, slot: usize, value: u32) {
+        unsafe { *self.0.add(slot) = value }
+    }
+}
+
 impl CellSort {
     /// An empty sorter; buffers grow on first use.
     pub fn new() -> Self {
@@ -420,21 +446,7 @@ impl CellSort {
                     *c = cell_index_of(grid, p) as u32;
                 }
             });
-        for &c in &self.cell_of_parcel {
-            self.cell_offsets[c as usize + 1] += 1;
-        }
-        for c in 0..cells {
-            self.cell_offsets[c + 1] += self.cell_offsets[c];
-        }
-        self.cursor.clear();
-        self.cursor
-            .extend(self.cell_offsets[..cells].iter().map(|&o| o as u32));
-        self.source.resize(len, 0);
-        for (i, &c) in self.cell_of_parcel.iter().enumerate() {
-            let d = self.cursor[c as usize];
-            self.cursor[c as usize] += 1;
-            self.source[d as usize] = i as u32;
-        }
+        self.place(cells);
         permute(
             &mut parcels.position,
             &mut self.scratch_vectors,
@@ -452,6 +464,64 @@ impl CellSort {
             &mut self.scratch_species,
             &self.source,
         );
+    }
+
+    /// The stable counting sort of the parcels by `cell_of_parcel`: the
+    /// cell offsets, and for every sorted slot the parcel that goes there
+    /// (`source`). The parcels are counted and placed in contiguous blocks,
+    /// in parallel on long arrays: block `b`'s parcels of a cell go after
+    /// those of blocks `0..b`, so every slot is the one-block sort's
+    /// whatever the block count.
+    fn place(&mut self, cells: usize) {
+        let len = self.cell_of_parcel.len();
+        let threads = rayon::current_num_threads();
+        let blocks = if threads > 1 {
+            threads.min(len / PLACE_BLOCK_MIN).max(1)
+        } else {
+            1
+        };
+        let block_len = len.div_ceil(blocks).max(1);
+        self.cursor.clear();
+        self.cursor.resize(blocks * cells, 0);
+        let of_parcel = &self.cell_of_parcel;
+        self.cursor
+            .par_chunks_mut(cells)
+            .zip(of_parcel.par_chunks(block_len))
+            .for_each(|(count, block)| {
+                for &c in block {
+                    count[c as usize] += 1;
+                }
+            });
+        // Each block's count of a cell becomes its first slot in the cell.
+        let mut start = 0usize;
+        for c in 0..cells {
+            self.cell_offsets[c] = start;
+            for b in 0..blocks {
+                let here = &mut self.cursor[b * cells + c];
+                let n = *here as usize;
+                *here = start as u32;
+                start += n;
+            }
+        }
+        self.cell_offsets[cells] = start;
+        self.source.resize(len, 0);
+        let slots = SlotWriter(self.source.as_mut_ptr());
+        self.cursor
+            .par_chunks_mut(cells)
+            .zip(of_parcel.par_chunks(block_len))
+            .enumerate()
+            .for_each(|(b, (cursor, block))| {
+                let first = b * block_len;
+                for (i, &c) in block.iter().enumerate() {
+                    let d = cursor[c as usize];
+                    cursor[c as usize] += 1;
+                    // SAFETY: `d < len` (the slots of all blocks count the
+                    // `len` parcels once each), and no two parcels of any
+                    // blocks get the same slot, so each slot of `source` is
+                    // written by one thread once.
+                    unsafe { slots.write(d as usize, (first + i) as u32) };
+                }
+            });
     }
 
     /// Offsets into the sorted parcels, length cells + 1: cell `c` holds
@@ -556,5 +626,50 @@ mod tests {
         let before = parcels.clone();
         sort.sort(&grid, &mut parcels);
         assert_eq!(before, parcels);
+    }
+
+    #[test]
+    fn sort_in_blocks_is_the_one_block_sort() {
+        // Enough parcels for three blocks of the parallel count on three
+        // threads, each parcel's original index in its radius.
+        let grid = Grid::new([7, 5, 6], [1.0; 3], [0.0; 3]).unwrap();
+        let mut parcels = Parcels::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let len = 3 * PLACE_BLOCK_MIN + 1234;
+        for i in 0..len {
+            let p = DVec3::new(
+                rng.random_range(0.0..7.0),
+                rng.random_range(0.0..5.0),
+                rng.random_range(0.0..6.0),
+            );
+            parcels.push(p, DVec3::splat(i as f64), i as f64, 1.0, (i % 3) as u16);
+        }
+        let sorted_on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut p = parcels.clone();
+                let mut sort = CellSort::new();
+                sort.sort(&grid, &mut p);
+                (p, sort.cell_offsets().to_vec())
+            })
+        };
+        let (one, offsets) = sorted_on(1);
+        for c in 0..grid.cell_count() {
+            let r = offsets[c]..offsets[c + 1];
+            assert!(r
+                .clone()
+                .all(|i| cell_index_of(&grid, one.position[i]) == c));
+            assert!(one.radius[r].windows(2).all(|w| w[0] < w[1]), "stable");
+        }
+        for threads in [2, 3] {
+            assert_eq!(
+                sorted_on(threads),
+                (one.clone(), offsets.clone()),
+                "{threads} threads"
+            );
+        }
     }
 }

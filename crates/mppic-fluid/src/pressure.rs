@@ -49,7 +49,7 @@ pub(crate) fn team_serves_solve(n: usize) -> bool {
 }
 
 /// The team, if `team` is one and a pass of `n` cells is in its range.
-fn team_for(team: Option<&Team>, n: usize) -> Option<&Team> {
+pub(crate) fn team_for(team: Option<&Team>, n: usize) -> Option<&Team> {
     team.filter(|_| (TEAM_MIN..PAR_MIN).contains(&n))
 }
 

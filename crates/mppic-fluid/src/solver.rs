@@ -5,8 +5,8 @@ use faer::sparse::{SparseRowMat, SymbolicSparseRowMat};
 use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Side};
 
 use crate::pressure::{
-    dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut, team_serves_solve,
-    PressureSystem, Reduce, SolveOutcome, PAR_MIN,
+    dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut, team_for,
+    team_serves_solve, PressureSystem, Reduce, SolveOutcome, PAR_MIN,
 };
 use crate::team::{with_team, Team};
 use crate::{
@@ -738,12 +738,23 @@ impl FluidSolver {
         let rho = self.props.density;
         let min_theta = self.settings.min_fluid_fraction;
 
-        // θf, c, old fluxes.
-        let mut clamped = 0;
-        for (a, set) in self.sets.iter_mut().enumerate() {
-            let (u, _) = state.velocity.component_mut(mppic_grid::Axis::ALL[a]);
-            clamped += set.prepare(&views[a], u, &mut self.phi[a], min_theta);
-        }
+        // θf, c, old fluxes: the three sets at once (each writes only its
+        // own nodes, velocities and fluxes).
+        let [set_x, set_y, set_z] = &mut self.sets;
+        let [phi_x, phi_y, phi_z] = &mut self.phi;
+        let velocity = &mut state.velocity;
+        let (u_x, u_y, u_z) = (
+            velocity.x.as_mut_slice(),
+            velocity.y.as_mut_slice(),
+            velocity.z.as_mut_slice(),
+        );
+        let clamped: usize = join3(
+            || set_x.prepare(&views[0], u_x, phi_x, min_theta),
+            || set_y.prepare(&views[1], u_y, phi_y, min_theta),
+            || set_z.prepare(&views[2], u_z, phi_z, min_theta),
+        )
+        .iter()
+        .sum();
         // Momentum coefficients (the three face sets at once: each writes
         // only its own rows) and the pressure operator.
         let (geom, phi, velocity) = (&self.geom, &self.phi, &state.velocity);
@@ -778,13 +789,17 @@ impl FluidSolver {
         let on_team = rayon::current_num_threads() > 1
             && team_serves_solve(self.p_corr.len())
             && self.sets.iter().all(|set| set.a_p.len() < PAR_MIN);
+        // Then the final continuity; the pressure gradient on every face.
         if on_team {
-            with_team(|team| self.outer_loop(Some(team), &views, state, pressure_ok, &mut report))?;
+            with_team(|team| {
+                self.outer_loop(Some(team), &views, state, pressure_ok, &mut report)?;
+                self.divergences(Some(team), &views, state);
+                Ok::<_, FluidError>(())
+            })?;
         } else {
             self.outer_loop(None, &views, state, pressure_ok, &mut report)?;
+            self.divergences(None, &views, state);
         }
-        // Final continuity and the pressure gradient on every face.
-        self.divergences(&views, state);
         let scale = dt / self.cell_volume;
         report.continuity_residual = self.div.iter().fold(0.0f64, |m, d| m.max(d.abs())) * scale;
         // Every way out of the loop above ends with the outer residual, whose
@@ -903,7 +918,7 @@ impl FluidSolver {
         state: &mut FluidState,
         first_rhs_norm: &mut f64,
     ) -> SolveOutcome {
-        self.divergence(views, state);
+        self.divergence(team, views, state);
         // The right-hand side −div, formed in `div` itself: nothing reads
         // the divergence again before the next `divergence` rewrites it.
         for d in self.div.iter_mut() {
@@ -994,8 +1009,14 @@ impl FluidSolver {
 
     /// Mixture volume flow out of every cell (m³/s) into `self.div`, with
     /// the current velocities and the gradients stored in the sets.
-    fn divergence(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
+    fn divergence(
+        &mut self,
+        team: Option<&Team>,
+        views: &[CouplingView<'_>; 3],
+        state: &FluidState,
+    ) {
         outflow(
+            team,
             &self.sets,
             views,
             state,
@@ -1009,8 +1030,14 @@ impl FluidSolver {
     /// faces: the particle part of the face flux of
     /// `../shared/FORMULATION.md`, q + δ u_f − e ∇p, with the current
     /// velocities and gradients ([`FaceSet::flows`]).
-    fn divergences(&mut self, views: &[CouplingView<'_>; 3], state: &FluidState) {
+    fn divergences(
+        &mut self,
+        team: Option<&Team>,
+        views: &[CouplingView<'_>; 3],
+        state: &FluidState,
+    ) {
         outflow(
+            team,
             &self.sets,
             views,
             state,
@@ -1163,31 +1190,85 @@ fn correction_control(
 
 /// Volume flows out of every cell (m³/s) into `outs`: the flows `flow`
 /// gives through each node of the three face sets (along +axis), out of the
-/// cell below the node and into the cell above it.
+/// cell below the node and into the cell above it. On a `team` that serves
+/// the grid, the lower and the upper half of the cell planes are two jobs.
+/// Each cell's sum is the one-thread pass's either way: it takes the same
+/// six flows, set by set in node order.
 fn outflow<const N: usize>(
+    team: Option<&Team>,
+    sets: &[FaceSet; 3],
+    views: &[CouplingView<'_>; 3],
+    state: &FluidState,
+    outs: [&mut [f64]; N],
+    flow: impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> [f64; N] + Sync,
+) {
+    // Cells per plane and planes, from the x set's nodes (nx + 1, ny, nz).
+    let [_, ny, nz] = sets[0].dims;
+    let plane = sets[1].dims[0] * ny;
+    let cells = plane * nz;
+    assert!(
+        outs.iter().all(|out| out.len() == cells),
+        "outflow: one value per cell"
+    );
+    match team_for(team, cells) {
+        Some(team) if nz >= 2 => {
+            let half = nz / 2;
+            let mut lower = outs;
+            let upper = std::array::from_fn(|q| {
+                let (lo, up) = std::mem::take(&mut lower[q]).split_at_mut(half * plane);
+                lower[q] = lo;
+                up
+            });
+            let flow = &flow;
+            team.join(
+                || outflow_planes(sets, views, state, lower, 0..half, flow),
+                || outflow_planes(sets, views, state, upper, half..nz, flow),
+            );
+        }
+        _ => outflow_planes(sets, views, state, outs, 0..nz, &flow),
+    }
+}
+
+/// [`outflow`] into the cells of the cell planes `planes`, whose values
+/// `outs` hold: the nodes of those planes of the x and y sets, and of the z
+/// set those of node planes `planes.start ..= planes.end` (the lowest and
+/// the highest of these also face a cell outside `planes`, which they
+/// leave alone).
+fn outflow_planes<const N: usize>(
     sets: &[FaceSet; 3],
     views: &[CouplingView<'_>; 3],
     state: &FluidState,
     mut outs: [&mut [f64]; N],
-    flow: impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> [f64; N],
+    planes: std::ops::Range<usize>,
+    flow: &impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> [f64; N],
 ) {
     for out in outs.iter_mut() {
         out.fill(0.0);
     }
+    let plane = sets[1].dims[0] * sets[0].dims[1];
+    let first = (planes.start * plane) as u32;
+    let end = (planes.end * plane) as u32;
+    let here = |c: u32| c != NO_CELL && (first..end).contains(&c);
     for a in 0..3 {
         let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
         let set = &sets[a];
         let cv = &views[a];
         let inv_h = 1.0 / set.h;
-        for idx in 0..set.len() {
-            let q = flow(set, idx, u[idx], cv, inv_h);
+        let node_plane = set.strides[2];
+        let last_plane = planes.end + usize::from(a == 2);
+        for idx in planes.start * node_plane..last_plane * node_plane {
             let [lo, up] = set.cells[idx];
+            let (lo_here, up_here) = (here(lo), here(up));
+            if !(lo_here || up_here) {
+                continue;
+            }
+            let q = flow(set, idx, u[idx], cv, inv_h);
             for (out, q) in outs.iter_mut().zip(q) {
-                if lo != NO_CELL {
-                    out[lo as usize] += q;
+                if lo_here {
+                    out[(lo - first) as usize] += q;
                 }
-                if up != NO_CELL {
-                    out[up as usize] -= q;
+                if up_here {
+                    out[(up - first) as usize] -= q;
                 }
             }
         }

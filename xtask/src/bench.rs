@@ -19,8 +19,13 @@ pub struct BenchResult {
     pub cells: usize,
     /// Stage times summed over the timed steps (s).
     pub stages: StageTimes,
+    /// Each stage's median over the timed steps (s per step).
+    pub median_stages: StageTimes,
     /// Wall time of the timed steps (s).
     pub wall: f64,
+    /// The median step's wall time (s): on a shared machine steady where
+    /// the mean takes in every stall.
+    pub median_step: f64,
     /// Worker threads it ran on.
     pub threads: usize,
     /// Mean outer, momentum (x, y, z) and pressure iterations per step.
@@ -67,12 +72,14 @@ pub fn run_case(
         step(&mut sim)?;
     }
     let mut stages = StageTimes::default();
+    let mut each_step = Vec::with_capacity(steps as usize);
     let mut parcels = 0.0;
     let mut iterations = Iterations::default();
     let started = Instant::now();
     for _ in 0..steps {
         let d = step(&mut sim)?;
         add(&mut stages, &d.stages);
+        each_step.push((d.stages, d.wall_seconds));
         parcels += d.parcels as f64;
         iterations.outer += d.outer_iterations as f64;
         for (m, &i) in iterations.momentum.iter_mut().zip(&d.momentum_iterations) {
@@ -84,16 +91,40 @@ pub fn run_case(
     iterations.outer *= per_step;
     iterations.momentum = iterations.momentum.map(|m| m * per_step);
     iterations.pressure *= per_step;
+    let wall = started.elapsed().as_secs_f64();
+    let median_of = |of: &dyn Fn(&(StageTimes, f64)) -> f64| median(each_step.iter().map(of));
+    let median_stages = StageTimes {
+        drag: median_of(&|s| s.0.drag),
+        map_coupling: median_of(&|s| s.0.map_coupling),
+        fluid: median_of(&|s| s.0.fluid),
+        stress: median_of(&|s| s.0.stress),
+        update: median_of(&|s| s.0.update),
+        sort_and_map: median_of(&|s| s.0.sort_and_map),
+    };
     Ok(BenchResult {
         problem: problem.to_string(),
         steps,
         parcels: parcels * per_step,
         cells: sim.grid().cell_count(),
         stages,
-        wall: started.elapsed().as_secs_f64(),
+        median_stages,
+        wall,
+        median_step: median_of(&|s| s.1),
         threads: rayon::current_num_threads(),
         iterations,
     })
+}
+
+/// The median of `values` (the mean of the middle two of an even count).
+fn median(values: impl Iterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = values.collect();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => v[n / 2],
+        _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
 }
 
 /// Peak resident memory of this process (bytes), from /proc/self/status.
@@ -117,22 +148,24 @@ pub fn print(r: &BenchResult) {
         r.steps as f64 / r.wall
     );
     println!(
-        "  {:<16} {:>12} {:>16}",
-        "stage", "ms per step", "ns/parcel-step"
+        "  {:<16} {:>12} {:>16} {:>10}",
+        "stage", "ms per step", "ns/parcel-step", "median ms"
     );
-    for (name, t) in r.stages.named() {
+    for ((name, t), (_, m)) in r.stages.named().into_iter().zip(r.median_stages.named()) {
         println!(
-            "  {:<16} {:>12.2} {:>16.1}",
+            "  {:<16} {:>12.2} {:>16.1} {:>10.2}",
             name,
             t / r.steps as f64 * 1e3,
-            per(t)
+            per(t),
+            m * 1e3
         );
     }
     println!(
-        "  {:<16} {:>12.2} {:>16.1}",
+        "  {:<16} {:>12.2} {:>16.1} {:>10.2}",
         "whole step",
         r.wall / r.steps as f64 * 1e3,
-        per(r.wall)
+        per(r.wall),
+        r.median_step * 1e3
     );
     let it = &r.iterations;
     println!(
@@ -210,9 +243,22 @@ mod tests {
             "{staged} s of {} s",
             r.wall
         );
+        // Each stage's median is at most its sum over the steps, and the
+        // median step at most the wall time.
+        for ((_, sum), (_, median)) in r.stages.named().into_iter().zip(r.median_stages.named()) {
+            assert!((0.0..=sum).contains(&median), "{median} s of {sum} s");
+        }
+        assert!(r.median_step > 0.0 && r.median_step <= r.wall);
         assert!(r.iterations.outer >= 1.0);
         assert!(r.iterations.pressure >= r.iterations.outer);
         assert!(r.iterations.momentum.iter().all(|&m| m >= 1.0));
+    }
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median([3.0, 1.0, 2.0].into_iter()), 2.0);
+        assert_eq!(median([4.0, 1.0, 3.0, 2.0].into_iter()), 2.5);
+        assert!(median(std::iter::empty()).is_nan());
     }
 
     /// A case that does not set up is an error naming the problem.

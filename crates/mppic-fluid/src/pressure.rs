@@ -1953,7 +1953,17 @@ mod tests {
     /// on a grid long enough for it).
     #[test]
     fn gauss_seidel_pair_is_the_textbook_sweep() {
-        for (dims, threads) in [([7, 6, 5], 1), ([33, 34, 30], 1), ([33, 34, 30], 2)] {
+        // (cells, threads, on a team): the team's halves, with their
+        // planes at the split, on an even and an odd plane count and on
+        // three planes (one plane below the split).
+        for (dims, threads, on_team) in [
+            ([7, 6, 5], 1, false),
+            ([33, 34, 30], 1, false),
+            ([33, 34, 30], 2, false),
+            ([15, 12, 9], 2, true),
+            ([14, 9, 8], 2, true),
+            ([20, 17, 3], 2, true),
+        ] {
             let [nx, ny, nz] = dims;
             let n = nx * ny * nz;
             // The couplings of the shared operator, its diagonal summed here
@@ -2013,10 +2023,33 @@ mod tests {
                 let mut want = start.clone();
                 half_sweep(&mut want, first);
                 half_sweep(&mut want, 1 - first);
-                let mut got = start;
+                let mut got = start.clone();
                 pool.install(|| {
-                    op.gauss_seidel_pair(None, &b, &inv_diag, &mut got, first, from_zero)
+                    if on_team {
+                        with_team(|team| {
+                            assert!(team_for(Some(team), n).is_some(), "{dims:?}: a team pass");
+                            op.gauss_seidel_pair(
+                                Some(team),
+                                &b,
+                                &inv_diag,
+                                &mut got,
+                                first,
+                                from_zero,
+                            )
+                        })
+                    } else {
+                        op.gauss_seidel_pair(None, &b, &inv_diag, &mut got, first, from_zero)
+                    }
                 });
+                if on_team {
+                    // The one-thread pass's bits.
+                    let mut alone = start;
+                    op.gauss_seidel_pair(None, &b, &inv_diag, &mut alone, first, from_zero);
+                    assert!(
+                        got.iter().zip(&alone).all(|(g, a)| g.to_bits() == a.to_bits()),
+                        "{dims:?} on a team, first {first}, from zero {from_zero}: not the one-thread bits"
+                    );
+                }
                 let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 for c in 0..n {
                     assert!(

@@ -4,37 +4,25 @@
 
 mod common;
 
-use mppic_core::Simulation;
+use mppic_core::{CaseFile, Simulation};
 
-/// Dilute sand falling out of a 4 × 4 × 8 box through a 0 Pa floor
-/// opening: 6,000 parcels (three of `update_parcels`' chunks and more) that
-/// start near the floor, so they leave a few at a time over many steps.
-fn falling_out() -> String {
-    r#"Case(
-    name: "falling-out",
-    description: "sand falling through an open floor",
-    domain: Domain(cells: (4, 4, 8), size: (0.04, 0.04, 0.08)),
-    gravity: (0.0, 0.0, -9.81),
-    fluid: Fluid(density: 1.2, viscosity: 1.8e-5),
-    species: [Species(name: "sand", density: 2500.0, radius: Single(radius: 2.5e-4))],
-    initial: [
-        Region(species: "sand", min: (0, 0, 0), max: (0.04, 0.04, 0.04), volume_fraction: 0.05,
-               parcels: 6000, placement: UniformRandom(seed: 11)),
-    ],
-    drag: Snider2001,
-    boundaries: [
+/// The sand of `common::resting_bed` seeded dilute (θp 0.05, 8,000 parcels:
+/// four of `update_parcels`' chunks) in the lower half of its 4 × 4 × 20
+/// box, falling through a 0 Pa floor opening, so that it leaves a few
+/// parcels at a time over many steps.
+fn falling_out() -> CaseFile {
+    let floor = r#"boundaries: [
         Patch(name: "floor", side: ZMin, kind: PressureOpening(pressure: 0.0)),
-    ],
-    walls: WallReflection(normal_restitution: 0.0, tangential_retention: 1.0),
-    time: Time(step: 0.001, end: 1.0),
-)"#
-    .to_string()
+    ],"#;
+    let packed = common::bed_text("", floor);
+    let dilute = packed.replace("volume_fraction: 0.58", "volume_fraction: 0.05");
+    assert_ne!(dilute, packed, "the bed's text took the dilute seeding");
+    common::parse(&dilute, "falling-out.ron")
 }
 
 #[test]
 fn parcels_that_leave_are_removed_and_booked() {
-    let mut sim =
-        Simulation::new(common::parse(&falling_out(), "falling-out.ron")).expect("sets up");
+    let mut sim = Simulation::new(falling_out()).expect("sets up");
     let initial = sim.parcels().len();
     let initial_mass = sim.last_diagnostics().mass_inside;
     let size = sim.grid().extent();
@@ -70,7 +58,7 @@ fn parcels_that_leave_are_removed_and_booked() {
     eprintln!(
         "{left} of {initial} parcels left in {steps_with_leavers} steps, fewest {fewest} in a step"
     );
-    // Measured: all 6,000 left, in 92 of the 150 steps, one in the fewest.
+    // Measured: all 8,000 left, in 147 of the 150 steps, one in the fewest.
     assert!(left > initial / 10, "only {left} of {initial} parcels left");
     assert!(
         steps_with_leavers > 20,

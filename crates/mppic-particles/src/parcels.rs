@@ -430,7 +430,7 @@ impl CellSort {
     /// The cells are found and the arrays moved in parallel (each sorted
     /// slot gathers its parcel, so the threads never write the same place);
     /// the counts and each parcel's slot are found in blocks of parcels, in
-    /// parallel on long arrays ([`CellSort::place`]). The order is the same
+    /// parallel on long arrays (`CellSort::place`). The order is the same
     /// for any thread count.
     pub fn sort(&mut self, grid: &Grid, parcels: &mut Parcels) {
         let cells = grid.cell_count();

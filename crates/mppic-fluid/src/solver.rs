@@ -1221,31 +1221,31 @@ fn outflow<const N: usize>(
             });
             let flow = &flow;
             team.join(
-                || outflow_planes(sets, views, state, lower, 0..half, flow),
-                || outflow_planes(sets, views, state, upper, half..nz, flow),
+                || outflow_planes(sets, views, state, lower, plane, 0..half, flow),
+                || outflow_planes(sets, views, state, upper, plane, half..nz, flow),
             );
         }
-        _ => outflow_planes(sets, views, state, outs, 0..nz, &flow),
+        _ => outflow_planes(sets, views, state, outs, plane, 0..nz, &flow),
     }
 }
 
-/// [`outflow`] into the cells of the cell planes `planes`, whose values
-/// `outs` hold: the nodes of those planes of the x and y sets, and of the z
-/// set those of node planes `planes.start ..= planes.end` (the lowest and
-/// the highest of these also face a cell outside `planes`, which they
-/// leave alone).
+/// [`outflow`] into the cells of the cell planes `planes` (`plane` cells
+/// each), whose values `outs` hold: the nodes of those planes of the x and
+/// y sets, and of the z set those of node planes `planes.start ..=
+/// planes.end` (the lowest and the highest of these also face a cell
+/// outside `planes`, which they leave alone).
 fn outflow_planes<const N: usize>(
     sets: &[FaceSet; 3],
     views: &[CouplingView<'_>; 3],
     state: &FluidState,
     mut outs: [&mut [f64]; N],
+    plane: usize,
     planes: std::ops::Range<usize>,
     flow: &impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> [f64; N],
 ) {
     for out in outs.iter_mut() {
         out.fill(0.0);
     }
-    let plane = sets[1].dims[0] * sets[0].dims[1];
     let first = (planes.start * plane) as u32;
     let end = (planes.end * plane) as u32;
     let here = |c: u32| c != NO_CELL && (first..end).contains(&c);

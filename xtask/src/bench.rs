@@ -19,8 +19,9 @@ pub struct BenchResult {
     pub cells: usize,
     /// Stage times summed over the timed steps (s).
     pub stages: StageTimes,
-    /// Each stage's median over the timed steps (s per step).
-    pub median_stages: StageTimes,
+    /// Each stage's median over the timed steps (s per step), in the
+    /// order of [`StageTimes::named`].
+    pub median_stages: [f64; 6],
     /// Wall time of the timed steps (s).
     pub wall: f64,
     /// The median step's wall time (s): on a shared machine steady where
@@ -79,7 +80,7 @@ pub fn run_case(
     for _ in 0..steps {
         let d = step(&mut sim)?;
         add(&mut stages, &d.stages);
-        each_step.push((d.stages, d.wall_seconds));
+        each_step.push((d.stages.named().map(|(_, t)| t), d.wall_seconds));
         parcels += d.parcels as f64;
         iterations.outer += d.outer_iterations as f64;
         for (m, &i) in iterations.momentum.iter_mut().zip(&d.momentum_iterations) {
@@ -92,15 +93,8 @@ pub fn run_case(
     iterations.momentum = iterations.momentum.map(|m| m * per_step);
     iterations.pressure *= per_step;
     let wall = started.elapsed().as_secs_f64();
-    let median_of = |of: &dyn Fn(&(StageTimes, f64)) -> f64| median(each_step.iter().map(of));
-    let median_stages = StageTimes {
-        drag: median_of(&|s| s.0.drag),
-        map_coupling: median_of(&|s| s.0.map_coupling),
-        fluid: median_of(&|s| s.0.fluid),
-        stress: median_of(&|s| s.0.stress),
-        update: median_of(&|s| s.0.update),
-        sort_and_map: median_of(&|s| s.0.sort_and_map),
-    };
+    let median_stages =
+        std::array::from_fn(|i| median(each_step.iter().map(|(stages, _)| stages[i])));
     Ok(BenchResult {
         problem: problem.to_string(),
         steps,
@@ -109,7 +103,7 @@ pub fn run_case(
         stages,
         median_stages,
         wall,
-        median_step: median_of(&|s| s.1),
+        median_step: median(each_step.iter().map(|&(_, step)| step)),
         threads: rayon::current_num_threads(),
         iterations,
     })
@@ -151,7 +145,7 @@ pub fn print(r: &BenchResult) {
         "  {:<16} {:>12} {:>16} {:>10}",
         "stage", "ms per step", "ns/parcel-step", "median ms"
     );
-    for ((name, t), (_, m)) in r.stages.named().into_iter().zip(r.median_stages.named()) {
+    for ((name, t), m) in r.stages.named().into_iter().zip(r.median_stages) {
         println!(
             "  {:<16} {:>12.2} {:>16.1} {:>10.2}",
             name,
@@ -245,7 +239,7 @@ mod tests {
         );
         // Each stage's median is at most its sum over the steps, and the
         // median step at most the wall time.
-        for ((_, sum), (_, median)) in r.stages.named().into_iter().zip(r.median_stages.named()) {
+        for ((_, sum), median) in r.stages.named().into_iter().zip(r.median_stages) {
             assert!((0.0..=sum).contains(&median), "{median} s of {sum} s");
         }
         assert!(r.median_step > 0.0 && r.median_step <= r.wall);

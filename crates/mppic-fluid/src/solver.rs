@@ -1248,7 +1248,8 @@ fn outflow_planes<const N: usize>(
     }
     let first = (planes.start * plane) as u32;
     let end = (planes.end * plane) as u32;
-    let here = |c: u32| c != NO_CELL && (first..end).contains(&c);
+    // NO_CELL (u32::MAX) lies past every cell, so the range leaves it out.
+    let here = |c: u32| (first..end).contains(&c);
     for a in 0..3 {
         let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
         let set = &sets[a];

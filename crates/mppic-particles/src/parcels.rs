@@ -436,7 +436,7 @@ impl CellSort {
         let cells = grid.cell_count();
         let len = parcels.len();
         assert!(u32::try_from(len).is_ok(), "at most 2³² parcels per sorter");
-        self.cell_offsets.clear();
+        // `place` writes every offset.
         self.cell_offsets.resize(cells + 1, 0);
         self.cell_of_parcel.resize(len, 0);
         self.cell_of_parcel

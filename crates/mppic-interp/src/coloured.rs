@@ -7,7 +7,7 @@ use std::ops::Range;
 use mppic_grid::Axis;
 use rayon::prelude::*;
 
-use crate::scatter::{for_each_flux_node, for_each_node, for_each_row, FluxWeights};
+use crate::scatter::{for_each_node, for_each_row, for_each_weighted_flux_node, FluxWeights};
 use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
 
 /// One array the scatter adds into, with its z-layer stride (nodes per
@@ -193,11 +193,9 @@ impl<const N: usize> LayerSink<'_, N> {
             "scatter outside the layer window: parcels are not grouped by cell layer"
         );
         let ptr = self.targets[target].ptr;
-        let w = weights.of(axis);
         // SAFETY: as in `scatter_many`.
-        for_each_flux_node(interp, axis, st, |n, hat| {
+        for_each_weighted_flux_node(interp, axis, st, weights, |n, f| {
             let base = n * W;
-            let f = w[n] * hat;
             for (q, v) in values.iter().enumerate() {
                 unsafe { *ptr.add(base + q) += f * v }
             }
@@ -227,10 +225,9 @@ impl<const N: usize> LayerSink<'_, N> {
             "scatter outside the layer window: parcels are not grouped by cell layer"
         );
         let ptr = self.targets[target].ptr;
-        let w = weights.of(axis);
         // SAFETY: as in `scatter`.
-        for_each_flux_node(interp, axis, st, |n, hat| unsafe {
-            *ptr.add(n) += w[n] * hat * value
+        for_each_weighted_flux_node(interp, axis, st, weights, |n, w| unsafe {
+            *ptr.add(n) += w * value
         });
     }
 }

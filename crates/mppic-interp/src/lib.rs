@@ -66,6 +66,7 @@ pub use axis::{AxisMap, AxisStencil};
 pub use coloured::{ColouredScatter, LayerSink};
 pub use gradient::centre_gradient_weights;
 pub use scatter::{
-    for_each_flux_node, for_each_node, gather, gather_many, scatter, scatter_flux, FluxWeights,
+    for_each_flux_node, for_each_node, for_each_weighted_flux_node, gather, gather_many, scatter,
+    scatter_flux, FluxWeights,
 };
 pub use stencil::{Interpolator, OperatorSet, ParcelStencil};

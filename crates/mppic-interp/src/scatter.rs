@@ -203,8 +203,9 @@ pub(crate) fn for_each_row(
 /// on walls and velocity inlets (parcels reflect: no particle volume crosses).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FluxWeights {
-    /// Multipliers on the x-, y- and z-face sets.
-    pub faces: FaceFields,
+    /// Multipliers on the x-, y- and z-face sets: exactly 1 off the
+    /// boundary layers (the flux scatters rely on it).
+    faces: FaceFields,
 }
 
 impl FluxWeights {
@@ -270,9 +271,32 @@ pub fn for_each_flux_node(
     }
 }
 
+/// Visit the 4 flux nodes of the parcel on the face set normal to `axis`
+/// with their whole weight W_ζ: the top hat of [`for_each_flux_node`] times
+/// the face's [`FluxWeights`] multiplier. A nearest face inside the box is
+/// an interior face, whose multiplier is exactly 1 ([`FluxWeights::new`]
+/// changes only the boundary layers), so there the hat is passed as it is,
+/// with no load of the multipliers: the same weights, bit for bit.
+#[inline(always)]
+pub fn for_each_weighted_flux_node(
+    interp: &Interpolator,
+    axis: Axis,
+    st: &ParcelStencil,
+    weights: &FluxWeights,
+    mut visit: impl FnMut(usize, f64),
+) {
+    let a = axis.index();
+    let face = st.nearest_face[a] as usize;
+    if face > 0 && face < interp.dims(OperatorSet::Cell)[a] {
+        for_each_flux_node(interp, axis, st, visit);
+    } else {
+        let w = weights.of(axis);
+        for_each_flux_node(interp, axis, st, |n, hat| visit(n, w[n] * hat));
+    }
+}
+
 /// Add `value · W_ζ` to the flux nodes of the parcel on the face set normal
-/// to `axis` (see [`for_each_flux_node`]), times the face's [`FluxWeights`]
-/// multiplier.
+/// to `axis` (see [`for_each_weighted_flux_node`]).
 ///
 /// Summed with `value = n V u_axis`, divided by `h_axis`, this is the
 /// particle volume flow rate through each face (m³/s) whose divergence is
@@ -287,6 +311,5 @@ pub fn scatter_flux(
     field: &mut [f64],
     value: f64,
 ) {
-    let w = weights.of(axis);
-    for_each_flux_node(interp, axis, st, |n, hat| field[n] += w[n] * hat * value);
+    for_each_weighted_flux_node(interp, axis, st, weights, |n, w| field[n] += w * value);
 }

@@ -220,3 +220,58 @@ proptest! {
         }
     }
 }
+
+/// Openings on every side: a circle (open fractions between 0 and 1 on its
+/// rim) on the low sides, a rectangle over the lower part of the high sides.
+fn layout_with_openings(grid: &Grid) -> mppic_grid::BoundaryLayout {
+    use mppic_grid::{BoundaryKind, BoundaryLayout, Patch, PatchRegion, Side};
+    let patches = Side::ALL
+        .iter()
+        .map(|&side| {
+            let [a, b] = side.plane_axes().map(|x| x.index());
+            let (lo, hi) = (grid.origin(), grid.upper());
+            let mid = |i: usize| 0.5 * (lo[i] + hi[i]);
+            let region = if side.is_upper() {
+                PatchRegion::Rectangle {
+                    min: [lo[a], lo[b]],
+                    max: [hi[a], mid(b)],
+                }
+            } else {
+                PatchRegion::Circle {
+                    centre: [mid(a), mid(b)],
+                    radius: 0.4 * (hi[a] - lo[a]).min(hi[b] - lo[b]),
+                }
+            };
+            Patch {
+                name: format!("{side:?}"),
+                side,
+                region,
+                kind: BoundaryKind::PressureOpening { pressure: 0.0 },
+            }
+        })
+        .collect();
+    BoundaryLayout::new(grid, patches).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// The weighted flux visit, which skips the multipliers on interior
+    /// faces, gives every node exactly the top hat times its multiplier.
+    #[test]
+    fn weighted_flux_nodes_are_hat_times_multiplier(grid in grid_strategy(),
+        u in prop::array::uniform3(0.0f64..=1.0), snap in prop::array::uniform3(any::<bool>()),
+        lattice in prop::array::uniform3(0u32..100)) {
+        let interp = Interpolator::new(&grid);
+        let weights = mppic_interp::FluxWeights::new(&grid, &layout_with_openings(&grid));
+        let st = interp.stencil(position_in(&grid, u, snap, lattice));
+        for axis in Axis::ALL {
+            let w = weights.of(axis);
+            let mut plain = Vec::new();
+            mppic_interp::for_each_flux_node(&interp, axis, &st, |n, hat| plain.push((n, (w[n] * hat).to_bits())));
+            let mut weighted = Vec::new();
+            mppic_interp::for_each_weighted_flux_node(&interp, axis, &st, &weights, |n, f| weighted.push((n, f.to_bits())));
+            prop_assert_eq!(&plain, &weighted);
+        }
+    }
+}

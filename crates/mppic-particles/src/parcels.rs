@@ -447,6 +447,18 @@ impl CellSort {
                     *c = cell_index_of(grid, p) as u32;
                 }
             });
+        // A stable sort of cells already in order moves no parcel: only
+        // the offsets may change (parcels that crossed into the next cell
+        // without passing another parcel). A bed at rest mostly takes this
+        // way: no parcel has crossed a cell face since the last sort.
+        if self
+            .cell_of_parcel
+            .par_windows(2)
+            .all(|pair| pair[0] <= pair[1])
+        {
+            self.offsets_of_sorted(cells);
+            return;
+        }
         self.place(cells);
         permute(
             &mut parcels.position,
@@ -465,6 +477,23 @@ impl CellSort {
             &mut self.scratch_species,
             &self.source,
         );
+    }
+
+    /// The cell offsets of parcels whose `cell_of_parcel` is already in
+    /// order: each cell starts at its first parcel of that cell or a later
+    /// one (a binary search per cell, in parallel chunks of cells).
+    fn offsets_of_sorted(&mut self, cells: usize) {
+        let of_parcel = &self.cell_of_parcel;
+        self.cell_offsets
+            .par_chunks_mut(SORT_CHUNK)
+            .enumerate()
+            .for_each(|(chunk, out)| {
+                for (i, offset) in out.iter_mut().enumerate() {
+                    let cell = (chunk * SORT_CHUNK + i) as u32;
+                    *offset = of_parcel.partition_point(|&c| c < cell);
+                }
+            });
+        debug_assert_eq!(self.cell_offsets[cells], of_parcel.len());
     }
 
     /// The stable counting sort of the parcels by `cell_of_parcel`: the
@@ -627,6 +656,48 @@ mod tests {
         let before = parcels.clone();
         sort.sort(&grid, &mut parcels);
         assert_eq!(before, parcels);
+    }
+
+    #[test]
+    fn cells_already_in_order_keep_the_parcels_and_renew_the_offsets() {
+        // More cells than parcels, so that many cells are empty.
+        let grid = Grid::new([4, 3, 5], [1.0; 3], [0.0; 3]).unwrap();
+        let mut parcels = Parcels::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for i in 0..40 {
+            let p = DVec3::new(
+                rng.random_range(0.0..4.0),
+                rng.random_range(0.0..3.0),
+                rng.random_range(0.0..5.0),
+            );
+            parcels.push(p, DVec3::splat(i as f64), i as f64, 1.0, 0);
+        }
+        let mut sort = CellSort::new();
+        sort.sort(&grid, &mut parcels);
+        // The last parcel of every other occupied cell moves to the centre
+        // of the next cell: the cells stay in order, their counts change.
+        let cells = grid.cell_count();
+        let mut moved = 0;
+        for c in (0..cells - 1).step_by(2) {
+            let r = sort.cell_range(c);
+            if !r.is_empty() {
+                let [i, j, k] = grid.cell_ijk(c + 1);
+                parcels.position[r.end - 1] = DVec3::new(i as f64, j as f64, k as f64) + 0.5;
+                moved += 1;
+            }
+        }
+        assert!(moved > 5, "the test moves parcels across cells");
+        let before = parcels.clone();
+        sort.sort(&grid, &mut parcels);
+        assert_eq!(before, parcels, "no parcel moves in the arrays");
+        let mut expected = vec![0usize; cells + 1];
+        for &p in &parcels.position {
+            expected[cell_index_of(&grid, p) + 1] += 1;
+        }
+        for c in 0..cells {
+            expected[c + 1] += expected[c];
+        }
+        assert_eq!(sort.cell_offsets(), &expected[..]);
     }
 
     #[test]

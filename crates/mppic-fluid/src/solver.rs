@@ -190,13 +190,12 @@ struct FaceSet {
     a_sum: Vec<f64>,
     /// Everything but the pressure and deferred-correction terms (N).
     base_rhs: Vec<f64>,
-    rhs: Vec<f64>,
     grad: Vec<f64>,
     /// BiCGSTAB scratch ([`MOMENTUM_WORK`] vectors; `work[0]` is the residual).
     work: [Vec<f64>; MOMENTUM_WORK],
     /// Per-chunk partial sums of the fused reductions in BiCGSTAB.
     partials: Vec<f64>,
-    /// What [`FaceSet::residual`] found while `grad`, `rhs` and `work[0]`
+    /// What [`FaceSet::residual`] found while `grad` and `work[0]`
     /// (= rhs − A u) are still those of the current u and p: the next
     /// momentum solve starts from them instead of computing the same again.
     /// `None` once u, p or the matrix change.
@@ -400,7 +399,6 @@ impl FaceSet {
             c: vec![0.0; n],
             a_sum: vec![0.0; n],
             base_rhs: vec![0.0; n],
-            rhs: vec![0.0; n],
             grad: vec![0.0; n],
             work: std::array::from_fn(|_| vec![0.0; n]),
             partials: Vec::new(),
@@ -841,8 +839,7 @@ impl FluidSolver {
             let pressure = state.pressure.as_slice();
             let solved = each_component(team, &mut self.sets, &mut state.velocity, |set, u| {
                 // After the first outer iteration the last residual check
-                // already built ∇p, the right-hand side and the residual for
-                // this u and p.
+                // already built ∇p and the residual for this u and p.
                 let fresh = match set.fresh {
                     Some(fresh) => fresh,
                     None => set.residual(team, pressure, u, blend),
@@ -1734,24 +1731,17 @@ impl FaceSet {
 
     /// The momentum residual at `u` and pressure `p`.
     ///
-    /// One pass builds ∇p in `grad`, the right-hand side in `rhs` and
-    /// rhs − A u in `work[0]`, and leaves in `fresh` what the next
+    /// One pass builds ∇p in `grad` and rhs − A u in `work[0]` (the
+    /// right-hand side itself is not kept: nothing reads it again), and
+    /// leaves in `fresh` what the next
     /// [`FaceSet::solve_momentum`] from the same u and p starts from.
     fn residual(&mut self, team: Option<&Team>, p: &[f64], u: &[f64], blend: f64) -> FreshResidual {
         let mut w = std::mem::take(&mut self.work);
         let mut grad = std::mem::take(&mut self.grad);
-        let mut rhs = std::mem::take(&mut self.rhs);
         let mut partials = std::mem::take(&mut self.partials);
-        let [all, num, scale] = self.residual_pass(
-            team,
-            p,
-            u,
-            blend,
-            [&mut grad, &mut rhs, &mut w[0]],
-            &mut partials,
-        );
+        let [all, num, scale] =
+            self.residual_pass(team, p, u, blend, [&mut grad, &mut w[0]], &mut partials);
         self.partials = partials;
-        self.rhs = rhs;
         self.grad = grad;
         self.work = w;
         let fresh = FreshResidual {
@@ -1763,8 +1753,7 @@ impl FaceSet {
         fresh
     }
 
-    /// ∇p, the right-hand side and r = rhs − A u in one pass (into
-    /// `[grad, rhs, r]`), with max |r| over every node, max |r| over the
+    /// ∇p and r = rhs − A u in one pass (into `[grad, r]`), with max |r| over every node, max |r| over the
     /// unknown nodes, and the scale of the momentum terms, max over the
     /// unknown nodes of |b| + |c ∇p| + a_P |u| (N). Each node's values are
     /// those of [`FaceSet::pressure_gradient`], [`FaceSet::rhs_at`] and the
@@ -1775,7 +1764,7 @@ impl FaceSet {
         p: &[f64],
         u: &[f64],
         blend: f64,
-        out: [&mut [f64]; 3],
+        out: [&mut [f64]; 2],
         partials: &mut Vec<f64>,
     ) -> [f64; 3] {
         let inv_h = 1.0 / self.h;
@@ -1784,14 +1773,13 @@ impl FaceSet {
             out,
             partials,
             [Reduce::Max, Reduce::Max, Reduce::Max],
-            |o, [gc, bc, rc]| {
+            |o, [gc, rc]| {
                 let (mut all, mut m, mut den) = (0.0f64, 0.0f64, 0.0f64);
                 for t in 0..rc.len() {
                     let idx = o + t;
                     let grad = self.gradient_at(p, idx, inv_h);
                     gc[t] = grad;
                     let rhs = self.rhs_at(u, idx, grad, blend);
-                    bc[t] = rhs;
                     let ri = rhs - self.row_times(u, idx);
                     rc[t] = ri;
                     all = all.max(ri.abs());

@@ -448,37 +448,40 @@ impl Stencil {
             },
         );
         let rd = |c: usize| unsafe { *x.add(c) };
-        // Couplings across rows, for cell i of the row.
-        let cross = |i: usize| {
-            let c = r + i;
-            let mut v = 0.0;
-            if has[0] {
-                v += cyp[i] * rd(c + sy);
-            }
-            if has[1] {
-                v += cym[i] * rd(c - sy);
-            }
-            if has[2] {
-                v += czp[i] * rd(c + sz);
-            }
-            if has[3] {
-                v += czm[i] * rd(c - sz);
-            }
-            v
-        };
-        let edge = |i: usize| {
-            let c = r + i;
-            let mut v = bb[i];
-            if i + 1 < n {
-                v += cx[i] * rd(c + 1);
-            }
-            if i > 0 {
-                v += cx[i - 1] * rd(c - 1);
-            }
-            unsafe { *x.add(c) = (v + cross(i)) * id[i] };
-        };
+        // The first or last cell of the row: its couplings along the row
+        // that exist, then those across rows summed from 0. A macro rather
+        // than a closure, so that both uses are inlined (as a closure it was
+        // called out of line for every row, on 15- and 24-cell rows a third
+        // of the sweep's time).
+        macro_rules! edge {
+            ($i:expr) => {{
+                let i: usize = $i;
+                let c = r + i;
+                let mut v = bb[i];
+                if i + 1 < n {
+                    v += cx[i] * rd(c + 1);
+                }
+                if i > 0 {
+                    v += cx[i - 1] * rd(c - 1);
+                }
+                let mut w = 0.0;
+                if has[0] {
+                    w += cyp[i] * rd(c + sy);
+                }
+                if has[1] {
+                    w += cym[i] * rd(c - sy);
+                }
+                if has[2] {
+                    w += czp[i] * rd(c + sz);
+                }
+                if has[3] {
+                    w += czm[i] * rd(c - sz);
+                }
+                unsafe { *x.add(c) = (v + w) * id[i] };
+            }};
+        }
         if start == 0 {
-            edge(0);
+            edge!(0);
         }
         let first = if start == 0 { 2 } else { 1 };
         let mut i = first;
@@ -524,8 +527,9 @@ impl Stencil {
             unsafe {
                 let xr = x.add(r);
                 let (bp, cxp, idp) = (bb.as_ptr(), cx.as_ptr(), id.as_ptr());
-                // `cross(i)` summed from 0 in the same order, then the row's
-                // own terms, as the closures do: the same bits.
+                // The couplings across rows summed from 0 in the same
+                // order, then the row's own terms, as `edge!` sums them:
+                // the same bits.
                 macro_rules! sweep {
                     ($($q:literal),*) => {
                         while i + 1 < n {
@@ -549,7 +553,7 @@ impl Stencil {
             }
         }
         if i + 1 == n && i > 0 {
-            edge(i);
+            edge!(i);
         }
     }
 

@@ -821,34 +821,44 @@ impl Simulation {
                 let w_old = 1.0 / (1.0 + ddt);
                 let u = parcels.velocity[n].to_array();
                 let mass = rho * volume;
-                for axis in Axis::ALL {
-                    let a = axis.index();
-                    let explicit = (u[a] + dt * g[a]) * w_old;
-                    sink.scatter_many(
-                        a,
-                        interp,
-                        OperatorSet::Face(axis),
-                        &st,
-                        [
-                            mass * d * w_old,
-                            volume * w_old,
-                            mass * d * explicit,
-                            volume,
-                        ],
-                    );
-                    sink.scatter_flux_many(
-                        3 + a,
-                        interp,
-                        axis,
-                        &st,
-                        weights,
-                        [
-                            volume * ddt * w_old,
-                            volume * dt * w_old / rho,
-                            volume * explicit,
-                        ],
-                    );
+                // Written out per axis rather than as a loop over the axes,
+                // so that each axis's strides and stencil parts are
+                // constants of its copy (as a loop the axis stayed a
+                // run-time index).
+                macro_rules! axis {
+                    ($axis:expr) => {{
+                        let axis: Axis = $axis;
+                        let a = axis.index();
+                        let explicit = (u[a] + dt * g[a]) * w_old;
+                        sink.scatter_many(
+                            a,
+                            interp,
+                            OperatorSet::Face(axis),
+                            &st,
+                            [
+                                mass * d * w_old,
+                                volume * w_old,
+                                mass * d * explicit,
+                                volume,
+                            ],
+                        );
+                        sink.scatter_flux_many(
+                            3 + a,
+                            interp,
+                            axis,
+                            &st,
+                            weights,
+                            [
+                                volume * ddt * w_old,
+                                volume * dt * w_old / rho,
+                                volume * explicit,
+                            ],
+                        );
+                    }};
                 }
+                axis!(Axis::X);
+                axis!(Axis::Y);
+                axis!(Axis::Z);
             }
         });
     }

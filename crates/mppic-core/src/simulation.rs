@@ -911,11 +911,18 @@ impl Simulation {
                 let st = interp.stencil(parcels.position[n]);
                 let mass = parcels.parcel_mass(n, species);
                 let u = parcels.velocity[n].to_array();
-                for axis in Axis::ALL {
-                    let a = axis.index();
-                    sink.scatter(a, interp, OperatorSet::Face(axis), &st, mass * u[a]);
-                    sink.scatter(3 + a, interp, OperatorSet::Face(axis), &st, mass);
+                // Per axis, as in `map_coupling`: constant axes.
+                macro_rules! axis {
+                    ($axis:expr) => {{
+                        let axis: Axis = $axis;
+                        let a = axis.index();
+                        sink.scatter(a, interp, OperatorSet::Face(axis), &st, mass * u[a]);
+                        sink.scatter(3 + a, interp, OperatorSet::Face(axis), &st, mass);
+                    }};
                 }
+                axis!(Axis::X);
+                axis!(Axis::Y);
+                axis!(Axis::Z);
             }
         });
         for axis in Axis::ALL {

@@ -1339,21 +1339,49 @@ impl FaceSet {
             let mut a_p = inertia + cv.drag.at(idx);
             let mut a_nb_sum = 0.0;
             let mut diag_pos = start;
-            for (pos, &dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
-                if dir == DIAG {
-                    diag_pos = pos;
-                    continue;
+            // One neighbour entry at `pos` with the CV face flux `m`.
+            macro_rules! neighbour {
+                ($pos:expr, $m:expr) => {{
+                    let (pos, m): (usize, Option<f64>) = ($pos, $m);
+                    let m = m.unwrap_or(0.0);
+                    // Upwind (Eq. 45): an inflow face couples to the
+                    // neighbour.
+                    let a_nb = (-m).max(0.0);
+                    a_p += a_nb;
+                    a_nb_sum += a_nb;
+                    self.values[pos] = -a_nb;
+                    if let Some(flux) = self.entry_flux.get_mut(pos) {
+                        *flux = m.abs();
+                    }
+                }};
+            }
+            if end - start == 7 {
+                // A full row (an interior node: every neighbour in the set,
+                // no boundary along any axis): the entries in `ROW_ORDER`
+                // written out, so that each face's axes are constants, as
+                // the loop below would visit them.
+                macro_rules! flux {
+                    ($b:literal, $upper:literal) => {
+                        self.cv_face_flux::<A, $b, $upper>(idx, ijk, rho, geom, phi)
+                    };
                 }
-                let m = self
-                    .cv_face_flux_towards::<A>(idx, ijk, dir, rho, geom, phi)
-                    .unwrap_or(0.0);
-                // Upwind (Eq. 45): an inflow face couples to the neighbour.
-                let a_nb = (-m).max(0.0);
-                a_p += a_nb;
-                a_nb_sum += a_nb;
-                self.values[pos] = -a_nb;
-                if let Some(flux) = self.entry_flux.get_mut(pos) {
-                    *flux = m.abs();
+                neighbour!(start, flux!(2, false));
+                neighbour!(start + 1, flux!(1, false));
+                neighbour!(start + 2, flux!(0, false));
+                diag_pos = start + 3;
+                neighbour!(start + 4, flux!(0, true));
+                neighbour!(start + 5, flux!(1, true));
+                neighbour!(start + 6, flux!(2, true));
+            } else {
+                for (pos, &dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
+                    if dir == DIAG {
+                        diag_pos = pos;
+                        continue;
+                    }
+                    neighbour!(
+                        pos,
+                        self.cv_face_flux_towards::<A>(idx, ijk, dir, rho, geom, phi)
+                    );
                 }
             }
             // Cross-axis CV faces on the domain boundary: inflow brings zero

@@ -611,19 +611,28 @@ mod tests {
         assert!((mean_v / exact - 1.0).abs() < 0.02, "{mean_v} vs {exact}");
     }
 
-    #[test]
-    fn sort_groups_cells_and_layers() {
-        let grid = Grid::new([3, 2, 4], [1.0; 3], [0.0; 3]).unwrap();
+    /// `len` parcels at uniform random places of `grid` (unit cells from
+    /// the origin), parcel `i` with velocity (i, i, i) and radius i, so that
+    /// a sort's moves can be traced.
+    fn scattered_parcels(grid: &Grid, len: usize, seed: u64) -> Parcels {
+        let n = grid.cells().map(|c| c as f64);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut parcels = Parcels::new();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        for i in 0..200 {
+        for i in 0..len {
             let p = DVec3::new(
-                rng.random_range(0.0..3.0),
-                rng.random_range(0.0..2.0),
-                rng.random_range(0.0..4.0),
+                rng.random_range(0.0..n[0]),
+                rng.random_range(0.0..n[1]),
+                rng.random_range(0.0..n[2]),
             );
             parcels.push(p, DVec3::splat(i as f64), i as f64, 1.0, 0);
         }
+        parcels
+    }
+
+    #[test]
+    fn sort_groups_cells_and_layers() {
+        let grid = Grid::new([3, 2, 4], [1.0; 3], [0.0; 3]).unwrap();
+        let mut parcels = scattered_parcels(&grid, 200, 1);
         // A parcel outside the box goes to the nearest cell.
         parcels.push(
             DVec3::new(-1.0, 5.0, 9.0),
@@ -662,16 +671,7 @@ mod tests {
     fn cells_already_in_order_keep_the_parcels_and_renew_the_offsets() {
         // More cells than parcels, so that many cells are empty.
         let grid = Grid::new([4, 3, 5], [1.0; 3], [0.0; 3]).unwrap();
-        let mut parcels = Parcels::new();
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        for i in 0..40 {
-            let p = DVec3::new(
-                rng.random_range(0.0..4.0),
-                rng.random_range(0.0..3.0),
-                rng.random_range(0.0..5.0),
-            );
-            parcels.push(p, DVec3::splat(i as f64), i as f64, 1.0, 0);
-        }
+        let mut parcels = scattered_parcels(&grid, 40, 5);
         let mut sort = CellSort::new();
         sort.sort(&grid, &mut parcels);
         // The last parcel of every other occupied cell moves to the centre
@@ -705,16 +705,9 @@ mod tests {
         // Enough parcels for three blocks of the parallel count on three
         // threads, each parcel's original index in its radius.
         let grid = Grid::new([7, 5, 6], [1.0; 3], [0.0; 3]).unwrap();
-        let mut parcels = Parcels::new();
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let len = 3 * PLACE_BLOCK_MIN + 1234;
-        for i in 0..len {
-            let p = DVec3::new(
-                rng.random_range(0.0..7.0),
-                rng.random_range(0.0..5.0),
-                rng.random_range(0.0..6.0),
-            );
-            parcels.push(p, DVec3::splat(i as f64), i as f64, 1.0, (i % 3) as u16);
+        let mut parcels = scattered_parcels(&grid, 3 * PLACE_BLOCK_MIN + 1234, 3);
+        for (i, kind) in parcels.species.iter_mut().enumerate() {
+            *kind = (i % 3) as u16;
         }
         let sorted_on = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new()

@@ -1761,8 +1761,8 @@ impl FaceSet {
     ///
     /// One pass builds ∇p in `grad` and rhs − A u in `work[0]` (the
     /// right-hand side itself is not kept: nothing reads it again), and
-    /// leaves in `fresh` what the next
-    /// [`FaceSet::solve_momentum`] from the same u and p starts from.
+    /// leaves in `fresh` what the next [`FaceSet::solve_momentum`] from the
+    /// same u and p starts from.
     fn residual(&mut self, team: Option<&Team>, p: &[f64], u: &[f64], blend: f64) -> FreshResidual {
         let mut w = std::mem::take(&mut self.work);
         let mut grad = std::mem::take(&mut self.grad);
@@ -1781,9 +1781,10 @@ impl FaceSet {
         fresh
     }
 
-    /// ∇p and r = rhs − A u in one pass (into `[grad, r]`), with max |r| over every node, max |r| over the
-    /// unknown nodes, and the scale of the momentum terms, max over the
-    /// unknown nodes of |b| + |c ∇p| + a_P |u| (N). Each node's values are
+    /// ∇p and r = rhs − A u in one pass (into `[grad, r]`), with max |r|
+    /// over every node, max |r| over the unknown nodes, and the scale of
+    /// the momentum terms, max over the unknown nodes of
+    /// |b| + |c ∇p| + a_P |u| (N). Each node's values are
     /// those of [`FaceSet::pressure_gradient`], [`FaceSet::rhs_at`] and the
     /// matrix row, computed while its row is at hand.
     fn residual_pass(

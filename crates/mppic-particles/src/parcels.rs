@@ -431,7 +431,8 @@ impl CellSort {
     /// slot gathers its parcel, so the threads never write the same place);
     /// the counts and each parcel's slot are found in blocks of parcels, in
     /// parallel on long arrays (`CellSort::place`). The order is the same
-    /// for any thread count.
+    /// for any thread count. Parcels whose cells are already in order (a
+    /// bed at rest) are not moved; only the offsets are renewed.
     pub fn sort(&mut self, grid: &Grid, parcels: &mut Parcels) {
         let cells = grid.cell_count();
         let len = parcels.len();

@@ -55,19 +55,23 @@ fn add(a: &mut StageTimes, b: &StageTimes) {
 
 /// Run `steps` steps of a shipped case after `warm` untimed ones.
 pub fn run(problem: &str, file: &str, warm: u64, steps: u64) -> BenchResult {
-    run_case(problem, load(file), warm, steps).unwrap_or_else(|e| panic!("{e}"))
+    run_case(problem, load(file), |_| Ok(()), warm, steps).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Run `steps` steps of `case` (at least one) after `warm` untimed ones; a
-/// case that does not set up or a step that fails is an error message.
+/// Run `steps` steps of `case` (at least one) after `restore` (which may
+/// set the state from a checkpoint) and `warm` untimed steps; a case that
+/// does not set up, a state that does not restore or a step that fails is an
+/// error message.
 pub fn run_case(
     problem: &str,
     case: CaseFile,
+    restore: impl FnOnce(&mut Simulation) -> Result<(), String>,
     warm: u64,
     steps: u64,
 ) -> Result<BenchResult, String> {
     let steps = steps.max(1);
     let mut sim = Simulation::new(case).map_err(|e| format!("{problem}: {e}"))?;
+    restore(&mut sim).map_err(|e| format!("{problem}: {e}"))?;
     let step = |sim: &mut Simulation| sim.step().map_err(|e| format!("{problem}: {e}"));
     for _ in 0..warm {
         step(&mut sim)?;
@@ -255,12 +259,53 @@ mod tests {
         assert!(median(std::iter::empty()).is_nan());
     }
 
+    /// A bench from a checkpoint starts from the checkpoint's state, and
+    /// one that does not restore is an error naming the problem.
+    #[test]
+    fn a_bench_from_a_checkpoint_starts_there() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/quickstart.ron");
+        let text = std::fs::read_to_string(&path).expect("the quick-start case");
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let mut sim = Simulation::new(load("quickstart.ron")).expect("sets up");
+        for _ in 0..3 {
+            sim.step().expect("a step");
+        }
+        let checkpoint = mppic::checkpoint::write(&sim, &text, dir.path()).expect("written");
+        let mut restored_at = None;
+        let r = run_case(
+            "restored",
+            load("quickstart.ron"),
+            |sim| {
+                mppic::checkpoint::restore(sim, &text, &checkpoint).map_err(|e| e.to_string())?;
+                restored_at = Some((sim.step_count(), sim.time()));
+                Ok(())
+            },
+            1,
+            2,
+        )
+        .expect("runs");
+        assert_eq!(restored_at, Some((3, sim.time())));
+        assert_eq!(r.steps, 2);
+        let e = run_case(
+            "broken",
+            load("quickstart.ron"),
+            |_| Err("no such checkpoint".into()),
+            0,
+            1,
+        )
+        .err()
+        .expect("an error");
+        assert_eq!(e, "broken: no such checkpoint");
+    }
+
     /// A case that does not set up is an error naming the problem.
     #[test]
     fn a_case_that_does_not_set_up_is_an_error() {
         let mut case = load("quickstart.ron");
         case.time.step = -1.0;
-        let e = run_case("broken", case, 0, 1).err().expect("an error");
+        let e = run_case("broken", case, |_| Ok(()), 0, 1)
+            .err()
+            .expect("an error");
         assert!(e.starts_with("broken: "), "{e}");
     }
 }

@@ -71,6 +71,11 @@ enum Command {
         /// With `--case`: untimed steps first (to time a later phase).
         #[arg(long, default_value_t = 5, requires = "case")]
         warm: u64,
+        /// With `--case`: start from this checkpoint, written by `mppic run`
+        /// of the same case file (to time a late phase without running up to
+        /// it each time); `--warm` steps are still run from there.
+        #[arg(long, requires = "case")]
+        from: Option<PathBuf>,
         /// With `--case`: timed steps (at least 1).
         #[arg(long, default_value_t = 50, requires = "case",
               value_parser = clap::value_parser!(u64).range(1..))]
@@ -131,9 +136,10 @@ fn main() -> ExitCode {
             threads,
             case: Some(case),
             warm,
+            from,
             steps,
             ..
-        } => on_pool(threads, || bench_case(&case, warm, steps)),
+        } => on_pool(threads, || bench_case(&case, from.as_deref(), warm, steps)),
         Command::Bench {
             threads,
             vs_openfoam,
@@ -297,24 +303,32 @@ fn on_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> T {
 }
 
 /// `cargo xtask bench --case FILE`: one case file, read and validated as
-/// `mppic run` does, timed per stage after `warm` steps.
-fn bench_case(path: &Path, warm: u64, steps: u64) -> ExitCode {
-    let case = match CaseFile::read(path).and_then(|(case, text)| {
+/// `mppic run` does, restored from the checkpoint `from` if given, and
+/// timed per stage after `warm` steps.
+fn bench_case(path: &Path, from: Option<&Path>, warm: u64, steps: u64) -> ExitCode {
+    let (case, text) = match CaseFile::read(path).and_then(|(case, text)| {
         case.validate(&text, path)?;
-        Ok(case)
+        Ok((case, text))
     }) {
-        Ok(case) => case,
+        Ok(read) => read,
         Err(e) => {
             eprintln!("{e}");
             return ExitCode::FAILURE;
         }
     };
+    let start = from.map_or_else(String::new, |c| format!(" from {}", c.display()));
     let label = format!(
-        "{} ({} after {warm} untimed steps)",
+        "{} ({}{start} after {warm} untimed steps)",
         path.display(),
         case.name
     );
-    match bench::run_case(&label, case, warm, steps) {
+    let restore = |sim: &mut mppic_core::Simulation| match from {
+        Some(checkpoint) => {
+            mppic::checkpoint::restore(sim, &text, checkpoint).map_err(|e| e.to_string())
+        }
+        None => Ok(()),
+    };
+    match bench::run_case(&label, case, restore, warm, steps) {
         Ok(r) => {
             bench::print(&r);
             if let Some(peak) = bench::peak_memory() {

@@ -205,10 +205,10 @@ fn main() -> ExitCode {
         } => {
             let size = if quick { Size::Quick } else { Size::Full };
             let want = |p: &str| only.is_empty() || only.iter().any(|o| o.eq_ignore_ascii_case(p));
-            // Costs: single-thread run times (s) at each size, measured in
-            // session 10 with the other core busy (the bed's split between
-            // its runs estimated); they only decide the starting order (the
-            // longest first).
+            // Costs: single-thread run times (s) at each size with the other
+            // core busy (full: session 20's verify, A's from session 10, as
+            // session 20 ran A on two threads; quick: session 10); they only
+            // decide the starting order (the longest first).
             let cost = |full: f64, quick: f64| if size == Size::Full { full } else { quick };
             let mut runs: Vec<jobs::Job<'_, Part>> = Vec::new();
             if want("A") {
@@ -220,10 +220,10 @@ fn main() -> ExitCode {
                 let cases: &[(&str, f64, f64)] = match size {
                     Size::Quick | Size::Sweep(_) => &[("rayleigh-taylor-a0.47.ron", 0.4737, 8.0)],
                     Size::Full => &[
-                        ("rayleigh-taylor-a0.47.ron", 0.4737, 91.0),
-                        ("rayleigh-taylor-a0.29.ron", 0.2857, 110.0),
-                        ("rayleigh-taylor-a0.17.ron", 0.1667, 138.0),
-                        ("rayleigh-taylor-a0.5.ron", 0.5, 230.0),
+                        ("rayleigh-taylor-a0.47.ron", 0.4737, 69.0),
+                        ("rayleigh-taylor-a0.29.ron", 0.2857, 87.0),
+                        ("rayleigh-taylor-a0.17.ron", 0.1667, 107.0),
+                        ("rayleigh-taylor-a0.5.ron", 0.5, 186.0),
                     ],
                 };
                 for &(file, atwood, seconds) in cases {
@@ -235,7 +235,7 @@ fn main() -> ExitCode {
                 }
             }
             if want("C") {
-                runs.push(jobs::Job::new("C", cost(250.0, 10.0), move || {
+                runs.push(jobs::Job::new("C", cost(245.0, 10.0), move || {
                     Part::Rows(verify::problem_c(size))
                 }));
             }
@@ -247,7 +247,7 @@ fn main() -> ExitCode {
             if want("bed") {
                 // Its still and bubbling runs side by side, checked together.
                 let [still, bubbling] = verify::BED_VELOCITIES;
-                for (u, seconds) in [(still, cost(115.0, 15.0)), (bubbling, cost(205.0, 52.0))] {
+                for (u, seconds) in [(still, cost(121.0, 15.0)), (bubbling, cost(217.0, 52.0))] {
                     runs.push(jobs::Job::new(format!("bed {u:.2}"), seconds, move || {
                         Part::Bed(Box::new(verify::run_bed(u, size)))
                     }));

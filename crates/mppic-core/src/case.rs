@@ -287,11 +287,15 @@ impl From<VelocityCorrectionConfig> for mppic_fluid::VelocityCorrection {
 // 1e-8 and 1e-6, problem B's metrics are the same to four digits, C's, D's
 // and the bed's move in the fourth (the bed's within its seed spread), and
 // B, C, D and the bed run 3-20 % faster with fewer steps at the outer cap
-// (docs/verification.md, "Session 10"). The momentum solves stay 100x
-// tighter than the outer residual, which they must reach.
+// (docs/verification.md, "Session 10"). Session 21 took the momentum
+// solves from 1e-8 to 1e-7, 10x tighter than the outer residual, which they
+// must reach: every verify row of A and B the same, C's checks and D's
+// under-jet θp moving in the fourth digit, the bubbling bed's as a chaotic
+// flow's do (all pass), and a quarter fewer momentum iterations in B and
+// the bed (docs/verification.md, "Session 21").
 fn momentum_defaults() -> ToleranceConfig {
     ToleranceConfig {
-        relative: 1e-8,
+        relative: 1e-7,
         absolute: 1e-14,
         max_iterations: 200,
     }

@@ -1424,12 +1424,18 @@ impl Simulation {
                 .fold(0.0f64, |m, v| m.max(v.abs()))
         };
         let max_fluid = max_face(&self.fluid_state.velocity);
-        // The largest speed is the same whichever way the chunks split.
+        // The largest speed is the same whichever way the chunks split; the
+        // square root of the largest |u|² is the largest |u| (the root is
+        // monotone and correctly rounded), with one root per chunk.
         let max_parcel = self
             .parcels
             .velocity
             .par_chunks(CHUNK)
-            .map(|c| c.iter().fold(0.0f64, |m, v| m.max(v.length())))
+            .map(|c| {
+                c.iter()
+                    .fold(0.0f64, |m, v| m.max(v.length_squared()))
+                    .sqrt()
+            })
             .reduce(|| 0.0, f64::max);
         StepDiagnostics {
             step: self.step,
@@ -1480,13 +1486,17 @@ impl Simulation {
                 return Err(bad(name, format!("face {c:?}")));
             }
         }
-        // The first such parcel, whichever way the search splits.
+        // The first such parcel, whichever way the search splits: the first
+        // chunk holding one, then its place in the chunk (a search item by
+        // item through rayon's `position_first` took 2.5 ms per step on
+        // C's 162,057 parcels, 4 % of the step).
+        let first_in = |c: &[DVec3]| c.iter().position(|v| !v.is_finite());
         if let Some(n) = self
             .parcels
             .velocity
-            .par_iter()
-            .with_min_len(CHUNK)
-            .position_first(|v| !v.is_finite())
+            .par_chunks(CHUNK)
+            .enumerate()
+            .find_map_first(|(k, c)| first_in(c).map(|i| k * CHUNK + i))
         {
             return Err(bad(
                 "parcel velocity",
@@ -1542,3 +1552,36 @@ pub fn gather_faces(
 const HAT_SUMS: usize = PackedCoupling::HAT;
 /// Flux sums per face node: drag, pressure and explicit responses.
 const FLUX_SUMS: usize = PackedCoupling::FLUX;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The finiteness check passes a finite state and names the first
+    /// parcel whose velocity is not finite, whichever chunk holds it and
+    /// whatever later chunks hold.
+    #[test]
+    fn the_first_parcel_with_a_non_finite_velocity_is_named() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/quickstart.ron");
+        let (case, _) = CaseFile::read(&path).expect("the quick-start case");
+        let mut sim = Simulation::new(case).expect("sets up");
+        let n = sim.parcels.len();
+        assert!(n > 2 * CHUNK, "{n} parcels: the test needs three chunks");
+        assert!(sim.check_finite().is_ok());
+        let named = |sim: &Simulation| match sim.check_finite() {
+            Err(SimulationError::NonFinite {
+                field: "parcel velocity",
+                location,
+                ..
+            }) => location,
+            other => panic!("{other:?}"),
+        };
+        sim.parcels.velocity[n - 1].y = f64::INFINITY;
+        assert!(named(&sim).starts_with(&format!("parcel {} at", n - 1)));
+        sim.parcels.velocity[CHUNK + 7].z = f64::NAN;
+        assert!(named(&sim).starts_with(&format!("parcel {} at", CHUNK + 7)));
+        sim.parcels.velocity[CHUNK - 1].x = f64::NEG_INFINITY;
+        assert!(named(&sim).starts_with(&format!("parcel {} at", CHUNK - 1)));
+    }
+}

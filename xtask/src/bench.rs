@@ -263,8 +263,8 @@ mod tests {
     /// one that does not restore is an error naming the problem.
     #[test]
     fn a_bench_from_a_checkpoint_starts_there() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/quickstart.ron");
-        let text = std::fs::read_to_string(&path).expect("the quick-start case");
+        let text = std::fs::read_to_string(crate::verify::shipped("quickstart.ron"))
+            .expect("the quick-start case");
         let dir = tempfile::tempdir().expect("a temporary folder");
         let mut sim = Simulation::new(load("quickstart.ron")).expect("sets up");
         for _ in 0..3 {

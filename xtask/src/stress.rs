@@ -44,7 +44,7 @@ impl Outcome {
 
 /// The cases of `cases/stress/`, in name order.
 pub fn cases() -> Vec<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../cases/stress");
+    let dir = crate::verify::shipped("stress");
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map(|r| {
             r.filter_map(|e| e.ok())

@@ -93,11 +93,16 @@ pub fn out_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/verify"))
 }
 
+/// The path of the shipped case file `name` (in `cases/`).
+pub fn shipped(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../cases")
+        .join(name)
+}
+
 /// Read a shipped case.
 pub fn load(name: &str) -> CaseFile {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../cases")
-        .join(name);
+    let path = shipped(name);
     let (case, text) = CaseFile::read(&path).unwrap_or_else(|e| panic!("{e}"));
     case.validate(&text, &path)
         .unwrap_or_else(|e| panic!("{e}"));

@@ -51,6 +51,7 @@ use mppic_particles::update::{
     ParcelProperties, StepConstants, StressStage,
 };
 use mppic_particles::walls::{move_block, MoveOutcome, WallReflection};
+use mppic_particles::widest_instructions;
 use mppic_particles::{CellSort, DragInputs, DragLaw, DragModel, Parcels, Species, StressModel};
 use rayon::prelude::*;
 
@@ -687,38 +688,40 @@ impl Simulation {
         first.unwrap_or(0)
     }
 
-    /// Sort parcels by cell, rebuild the layer offsets, map θp (Eq. 17).
-    fn sort_and_map(&mut self) {
-        self.sorter.sort(&self.grid, &mut self.parcels);
-        let per_layer = self.grid.n(Axis::X) * self.grid.n(Axis::Y);
-        let offsets = self.sorter.cell_offsets();
-        for (k, o) in self.layer_offsets.iter_mut().enumerate() {
-            *o = offsets[k * per_layer];
+    widest_instructions! {
+        /// Sort parcels by cell, rebuild the layer offsets, map θp (Eq. 17).
+        fn sort_and_map(&mut self) [sort_and_map_avx512, sort_and_map_avx2, sort_and_map_portable] {
+            self.sorter.sort(&self.grid, &mut self.parcels);
+            let per_layer = self.grid.n(Axis::X) * self.grid.n(Axis::Y);
+            let offsets = self.sorter.cell_offsets();
+            for (k, o) in self.layer_offsets.iter_mut().enumerate() {
+                *o = offsets[k * per_layer];
+            }
+            let omega = self.grid.cell_volume();
+            self.theta_p.fill(0.0);
+            let interp = &self.interp;
+            let parcels = &self.parcels;
+            ColouredScatter::run(
+                &self.layer_offsets,
+                [Target::new(
+                    self.theta_p.as_mut_slice(),
+                    interp,
+                    OperatorSet::Cell,
+                )],
+                |_, range, sink| {
+                    for n in range {
+                        let st = interp.stencil(parcels.position[n]);
+                        sink.scatter(
+                            0,
+                            interp,
+                            OperatorSet::Cell,
+                            &st,
+                            parcels.parcel_volume(n) / omega,
+                        );
+                    }
+                },
+            );
         }
-        let omega = self.grid.cell_volume();
-        self.theta_p.fill(0.0);
-        let interp = &self.interp;
-        let parcels = &self.parcels;
-        ColouredScatter::run(
-            &self.layer_offsets,
-            [Target::new(
-                self.theta_p.as_mut_slice(),
-                interp,
-                OperatorSet::Cell,
-            )],
-            |_, range, sink| {
-                for n in range {
-                    let st = interp.stencil(parcels.position[n]);
-                    sink.scatter(
-                        0,
-                        interp,
-                        OperatorSet::Cell,
-                        &st,
-                        parcels.parcel_volume(n) / omega,
-                    );
-                }
-            },
-        );
     }
 
     /// Step 1: each parcel's drag coefficient D (1/s), Eqs. (29)–(31).
@@ -736,492 +739,502 @@ impl Simulation {
         }
     }
 
-    fn drag_pass<L: DragLaw>(&mut self, law: L) {
-        let n = self.parcels.len();
-        self.drag.resize(n, 0.0);
-        let interp = &self.interp;
-        let parcels = &self.parcels;
-        let species = &self.species;
-        let theta = self.theta_p.as_slice();
-        let velocity = &self.fluid_state.velocity;
-        let reads = law.reads();
-        self.drag
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, out)| {
-                // Blocks of DRAG_LANES parcels: gather their inputs, then
-                // one call of the law. A short last block repeats its last
-                // parcel, so every parcel goes through the same code.
-                for (b, block) in out.chunks_mut(DRAG_LANES).enumerate() {
-                    let first = c * CHUNK + b * DRAG_LANES;
-                    // Filled in place: an array built by `from_fn` is moved
-                    // with a `memcpy`.
-                    let mut inputs = [DragInputs::default(); DRAG_LANES];
-                    for (l, input) in inputs.iter_mut().enumerate() {
-                        let n = first + l.min(block.len() - 1);
-                        *input = DragInputs {
-                            particle_density: species[parcels.species[n] as usize].density,
-                            radius: parcels.radius[n],
-                            fluid_fraction: 1.0,
-                            slip_speed: 0.0,
-                        };
-                        // Only the gathers the law reads (a constant D
-                        // reads none, Stokes drag no slip).
-                        if !(reads.fluid_fraction || reads.slip_speed) {
-                            continue;
+    widest_instructions! {
+        fn drag_pass<L: DragLaw>(&mut self, law: L) [drag_pass_avx512, drag_pass_avx2, drag_pass_portable] {
+            let n = self.parcels.len();
+            self.drag.resize(n, 0.0);
+            let interp = &self.interp;
+            let parcels = &self.parcels;
+            let species = &self.species;
+            let theta = self.theta_p.as_slice();
+            let velocity = &self.fluid_state.velocity;
+            let reads = law.reads();
+            self.drag
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(c, out)| {
+                    // Blocks of DRAG_LANES parcels: gather their inputs, then
+                    // one call of the law. A short last block repeats its last
+                    // parcel, so every parcel goes through the same code.
+                    for (b, block) in out.chunks_mut(DRAG_LANES).enumerate() {
+                        let first = c * CHUNK + b * DRAG_LANES;
+                        // Filled in place: an array built by `from_fn` is moved
+                        // with a `memcpy`.
+                        let mut inputs = [DragInputs::default(); DRAG_LANES];
+                        for (l, input) in inputs.iter_mut().enumerate() {
+                            let n = first + l.min(block.len() - 1);
+                            *input = DragInputs {
+                                particle_density: species[parcels.species[n] as usize].density,
+                                radius: parcels.radius[n],
+                                fluid_fraction: 1.0,
+                                slip_speed: 0.0,
+                            };
+                            // Only the gathers the law reads (a constant D
+                            // reads none, Stokes drag no slip).
+                            if !(reads.fluid_fraction || reads.slip_speed) {
+                                continue;
+                            }
+                            let st = interp.stencil(parcels.position[n]);
+                            if reads.fluid_fraction {
+                                let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
+                                input.fluid_fraction = (1.0 - theta_p).max(MIN_FLUID_FRACTION);
+                            }
+                            if reads.slip_speed {
+                                let uf = gather_faces(interp, &st, velocity);
+                                input.slip_speed = (uf - parcels.velocity[n]).length();
+                            }
                         }
-                        let st = interp.stencil(parcels.position[n]);
-                        if reads.fluid_fraction {
-                            let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
-                            input.fluid_fraction = (1.0 - theta_p).max(MIN_FLUID_FRACTION);
-                        }
-                        if reads.slip_speed {
-                            let uf = gather_faces(interp, &st, velocity);
-                            input.slip_speed = (uf - parcels.velocity[n]).length();
-                        }
+                        let d = law.coefficients(&inputs);
+                        block.copy_from_slice(&d[..block.len()]);
                     }
-                    let d = law.coefficients(&inputs);
-                    block.copy_from_slice(&d[..block.len()]);
+                });
+        }
+    }
+
+    widest_instructions! {
+        /// Step 2: the face-node sums of Eqs. (47)–(48) (see docs/interfaces.md).
+        ///
+        /// The four hat sums (B, G, Σ, P) and the three flux sums of a node are
+        /// accumulated interleaved, one cache line per node, then copied into the
+        /// fluid's fields; the order of the additions, and so every bit of the
+        /// sums, is that of seven separate scatters.
+        fn map_coupling(&mut self) [map_coupling_avx512, map_coupling_avx2, map_coupling_portable] {
+            let dt = self.dt;
+            let g = self.gravity.to_array();
+            let interp = &self.interp;
+            let weights = &self.flux_weights;
+            let parcels = &self.parcels;
+            let species = &self.species;
+            let drag = &self.drag;
+            self.coupling.clear();
+            let ([hx, hy, hz], [fx, fy, fz]) = self.coupling.rows_mut();
+            let set = |a: Axis| OperatorSet::Face(a);
+            let targets = [
+                Target::interleaved(hx, interp, set(Axis::X), HAT_SUMS),
+                Target::interleaved(hy, interp, set(Axis::Y), HAT_SUMS),
+                Target::interleaved(hz, interp, set(Axis::Z), HAT_SUMS),
+                Target::interleaved(fx, interp, set(Axis::X), FLUX_SUMS),
+                Target::interleaved(fy, interp, set(Axis::Y), FLUX_SUMS),
+                Target::interleaved(fz, interp, set(Axis::Z), FLUX_SUMS),
+            ];
+            ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
+                for n in range {
+                    let st = interp.stencil(parcels.position[n]);
+                    let rho = species[parcels.species[n] as usize].density;
+                    let volume = parcels.parcel_volume(n); // n V
+                    let d = drag[n];
+                    let ddt = (d * dt).min(1e300);
+                    let w_old = 1.0 / (1.0 + ddt);
+                    let u = parcels.velocity[n].to_array();
+                    let mass = rho * volume;
+                    // Written out per axis rather than as a loop over the axes,
+                    // so that each axis's strides and stencil parts are
+                    // constants of its copy (as a loop the axis stayed a
+                    // run-time index).
+                    macro_rules! axis {
+                        ($axis:expr) => {{
+                            let axis: Axis = $axis;
+                            let a = axis.index();
+                            let explicit = (u[a] + dt * g[a]) * w_old;
+                            sink.scatter_many(
+                                a,
+                                interp,
+                                OperatorSet::Face(axis),
+                                &st,
+                                [
+                                    mass * d * w_old,
+                                    volume * w_old,
+                                    mass * d * explicit,
+                                    volume,
+                                ],
+                            );
+                            sink.scatter_flux_many(
+                                3 + a,
+                                interp,
+                                axis,
+                                &st,
+                                weights,
+                                [
+                                    volume * ddt * w_old,
+                                    volume * dt * w_old / rho,
+                                    volume * explicit,
+                                ],
+                            );
+                        }};
+                    }
+                    axis!(Axis::X);
+                    axis!(Axis::Y);
+                    axis!(Axis::Z);
                 }
             });
+        }
     }
 
-    /// Step 2: the face-node sums of Eqs. (47)–(48) (see docs/interfaces.md).
-    ///
-    /// The four hat sums (B, G, Σ, P) and the three flux sums of a node are
-    /// accumulated interleaved, one cache line per node, then copied into the
-    /// fluid's fields; the order of the additions, and so every bit of the
-    /// sums, is that of seven separate scatters.
-    fn map_coupling(&mut self) {
-        let dt = self.dt;
-        let g = self.gravity.to_array();
-        let interp = &self.interp;
-        let weights = &self.flux_weights;
-        let parcels = &self.parcels;
-        let species = &self.species;
-        let drag = &self.drag;
-        self.coupling.clear();
-        let ([hx, hy, hz], [fx, fy, fz]) = self.coupling.rows_mut();
-        let set = |a: Axis| OperatorSet::Face(a);
-        let targets = [
-            Target::interleaved(hx, interp, set(Axis::X), HAT_SUMS),
-            Target::interleaved(hy, interp, set(Axis::Y), HAT_SUMS),
-            Target::interleaved(hz, interp, set(Axis::Z), HAT_SUMS),
-            Target::interleaved(fx, interp, set(Axis::X), FLUX_SUMS),
-            Target::interleaved(fy, interp, set(Axis::Y), FLUX_SUMS),
-            Target::interleaved(fz, interp, set(Axis::Z), FLUX_SUMS),
-        ];
-        ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
-            for n in range {
-                let st = interp.stencil(parcels.position[n]);
-                let rho = species[parcels.species[n] as usize].density;
-                let volume = parcels.parcel_volume(n); // n V
-                let d = drag[n];
-                let ddt = (d * dt).min(1e300);
-                let w_old = 1.0 / (1.0 + ddt);
-                let u = parcels.velocity[n].to_array();
-                let mass = rho * volume;
-                // Written out per axis rather than as a loop over the axes,
-                // so that each axis's strides and stencil parts are
-                // constants of its copy (as a loop the axis stayed a
-                // run-time index).
-                macro_rules! axis {
-                    ($axis:expr) => {{
-                        let axis: Axis = $axis;
-                        let a = axis.index();
-                        let explicit = (u[a] + dt * g[a]) * w_old;
-                        sink.scatter_many(
-                            a,
-                            interp,
-                            OperatorSet::Face(axis),
-                            &st,
-                            [
-                                mass * d * w_old,
-                                volume * w_old,
-                                mass * d * explicit,
-                                volume,
-                            ],
-                        );
-                        sink.scatter_flux_many(
-                            3 + a,
-                            interp,
-                            axis,
-                            &st,
-                            weights,
-                            [
-                                volume * ddt * w_old,
-                                volume * dt * w_old / rho,
-                                volume * explicit,
-                            ],
-                        );
-                    }};
+    widest_instructions! {
+        /// The local mass-averaged old-time parcel velocity on the face nodes,
+        /// Ūp = Σ S n m u / Σ S n m (for the limiter, Eqs. 40–41).
+        fn map_mean_velocity(&mut self) [map_mean_velocity_avx512, map_mean_velocity_avx2, map_mean_velocity_portable] {
+            let Some(mean) = self.stress.as_mut().and_then(|s| s.mean.as_mut()) else {
+                return;
+            };
+            mean.momentum.fill(0.0);
+            mean.mass.fill(0.0);
+            let interp = &self.interp;
+            let parcels = &self.parcels;
+            let species = &self.species;
+            let targets = [
+                Target::new(
+                    mean.momentum.x.as_mut_slice(),
+                    interp,
+                    OperatorSet::Face(Axis::X),
+                ),
+                Target::new(
+                    mean.momentum.y.as_mut_slice(),
+                    interp,
+                    OperatorSet::Face(Axis::Y),
+                ),
+                Target::new(
+                    mean.momentum.z.as_mut_slice(),
+                    interp,
+                    OperatorSet::Face(Axis::Z),
+                ),
+                Target::new(
+                    mean.mass.x.as_mut_slice(),
+                    interp,
+                    OperatorSet::Face(Axis::X),
+                ),
+                Target::new(
+                    mean.mass.y.as_mut_slice(),
+                    interp,
+                    OperatorSet::Face(Axis::Y),
+                ),
+                Target::new(
+                    mean.mass.z.as_mut_slice(),
+                    interp,
+                    OperatorSet::Face(Axis::Z),
+                ),
+            ];
+            ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
+                for n in range {
+                    let st = interp.stencil(parcels.position[n]);
+                    let mass = parcels.parcel_mass(n, species);
+                    let u = parcels.velocity[n].to_array();
+                    // Per axis, as in `map_coupling`: constant axes.
+                    macro_rules! axis {
+                        ($axis:expr) => {{
+                            let axis: Axis = $axis;
+                            let a = axis.index();
+                            sink.scatter(a, interp, OperatorSet::Face(axis), &st, mass * u[a]);
+                            sink.scatter(3 + a, interp, OperatorSet::Face(axis), &st, mass);
+                        }};
+                    }
+                    axis!(Axis::X);
+                    axis!(Axis::Y);
+                    axis!(Axis::Z);
                 }
-                axis!(Axis::X);
-                axis!(Axis::Y);
-                axis!(Axis::Z);
-            }
-        });
-    }
-
-    /// The local mass-averaged old-time parcel velocity on the face nodes,
-    /// Ūp = Σ S n m u / Σ S n m (for the limiter, Eqs. 40–41).
-    fn map_mean_velocity(&mut self) {
-        let Some(mean) = self.stress.as_mut().and_then(|s| s.mean.as_mut()) else {
-            return;
-        };
-        mean.momentum.fill(0.0);
-        mean.mass.fill(0.0);
-        let interp = &self.interp;
-        let parcels = &self.parcels;
-        let species = &self.species;
-        let targets = [
-            Target::new(
-                mean.momentum.x.as_mut_slice(),
-                interp,
-                OperatorSet::Face(Axis::X),
-            ),
-            Target::new(
-                mean.momentum.y.as_mut_slice(),
-                interp,
-                OperatorSet::Face(Axis::Y),
-            ),
-            Target::new(
-                mean.momentum.z.as_mut_slice(),
-                interp,
-                OperatorSet::Face(Axis::Z),
-            ),
-            Target::new(
-                mean.mass.x.as_mut_slice(),
-                interp,
-                OperatorSet::Face(Axis::X),
-            ),
-            Target::new(
-                mean.mass.y.as_mut_slice(),
-                interp,
-                OperatorSet::Face(Axis::Y),
-            ),
-            Target::new(
-                mean.mass.z.as_mut_slice(),
-                interp,
-                OperatorSet::Face(Axis::Z),
-            ),
-        ];
-        ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
-            for n in range {
-                let st = interp.stencil(parcels.position[n]);
-                let mass = parcels.parcel_mass(n, species);
-                let u = parcels.velocity[n].to_array();
-                // Per axis, as in `map_coupling`: constant axes.
-                macro_rules! axis {
-                    ($axis:expr) => {{
-                        let axis: Axis = $axis;
-                        let a = axis.index();
-                        sink.scatter(a, interp, OperatorSet::Face(axis), &st, mass * u[a]);
-                        sink.scatter(3 + a, interp, OperatorSet::Face(axis), &st, mass);
-                    }};
+            });
+            for axis in Axis::ALL {
+                let (m, _) = mean.momentum.component(axis);
+                let (w, _) = mean.mass.component(axis);
+                let (v, _) = mean.velocity.component_mut(axis);
+                for ((v, m), w) in v.iter_mut().zip(m).zip(w) {
+                    *v = if *w > 0.0 { m / w } else { 0.0 };
                 }
-                axis!(Axis::X);
-                axis!(Axis::Y);
-                axis!(Axis::Z);
-            }
-        });
-        for axis in Axis::ALL {
-            let (m, _) = mean.momentum.component(axis);
-            let (w, _) = mean.mass.component(axis);
-            let (v, _) = mean.velocity.component_mut(axis);
-            for ((v, m), w) in v.iter_mut().zip(m).zip(w) {
-                *v = if *w > 0.0 { m / w } else { 0.0 };
             }
         }
     }
 
-    /// Step 4: τ and ∇τ, from the predicted θp* when the predictor is on.
-    fn compute_stress(&mut self) -> Result<(), SimulationError> {
-        let Some(stress) = self.stress.as_mut() else {
-            return Ok(());
-        };
-        if let Some(stats) = stress.statistics.as_mut() {
-            stats.accumulate(&self.grid, &self.parcels, &self.species, &self.sorter);
+    widest_instructions! {
+        /// Step 4: τ and ∇τ, from the predicted θp* when the predictor is on.
+        fn compute_stress(&mut self) -> Result<(), SimulationError> [compute_stress_avx512, compute_stress_avx2, compute_stress_portable] {
+            let Some(stress) = self.stress.as_mut() else {
+                return Ok(());
+            };
+            if let Some(stats) = stress.statistics.as_mut() {
+                stats.accumulate(&self.grid, &self.parcels, &self.species, &self.sorter);
+            }
+            let source = if stress.predictor {
+                // θp*: parcels moved with Eq. (38) (new fluid, no stress), kept in
+                // the box, mapped with Eq. (17).
+                let omega = self.grid.cell_volume();
+                let lo = DVec3::from_array(self.grid.origin());
+                let hi = DVec3::from_array(self.grid.upper());
+                let step = StepConstants {
+                    dt: self.dt,
+                    gravity: self.gravity,
+                };
+                let (interp, parcels, species) = (&self.interp, &self.parcels, &self.species);
+                let (fluid, drag, dt) = (&self.fluid_state, &self.drag, self.dt);
+                let cells = self.grid.cell_count();
+                let per_part = parcels.len().div_ceil(PREDICTOR_PARTS).max(1);
+                // Parts in use (fewer than PREDICTOR_PARTS for a handful of parcels).
+                let used = parcels.len().div_ceil(per_part);
+                stress.drag_velocity.resize(parcels.len(), DVec3::ZERO);
+                stress.predicted_parts[..used * cells]
+                    .par_chunks_mut(cells)
+                    .zip(stress.drag_velocity.par_chunks_mut(per_part))
+                    .enumerate()
+                    .for_each(|(part, (field, tilde))| {
+                        field.fill(0.0);
+                        for (i, u_tilde) in tilde.iter_mut().enumerate() {
+                            let n = part * per_part + i;
+                            let st = interp.stencil(parcels.position[n]);
+                            let [uf, gp] = gather_faces_many(
+                                interp,
+                                &st,
+                                [&fluid.velocity, &fluid.pressure_gradient],
+                            );
+                            let rho = species[parcels.species[n] as usize].density;
+                            let u = drag_velocity(parcels.velocity[n], rho, drag[n], uf, gp, &step);
+                            *u_tilde = u;
+                            let x = (parcels.position[n] + dt * u).clamp(lo, hi);
+                            let st = interp.stencil(x);
+                            scatter(
+                                interp,
+                                OperatorSet::Cell,
+                                &st,
+                                field,
+                                parcels.parcel_volume(n) / omega,
+                            );
+                        }
+                    });
+                let parts = &stress.predicted_parts;
+                stress
+                    .predicted
+                    .as_mut_slice()
+                    .par_chunks_mut(CHUNK)
+                    .enumerate()
+                    .for_each(|(c, out)| {
+                        for (i, v) in out.iter_mut().enumerate() {
+                            let cell = c * CHUNK + i;
+                            *v = (0..used).fold(0.0, |sum, part| sum + parts[part * cells + cell]);
+                        }
+                    });
+                &stress.predicted
+            } else {
+                &self.theta_p
+            };
+            fill_stress(
+                &stress.model,
+                source,
+                stress.statistics.as_ref(),
+                &mut stress.tau,
+            )
+            .map_err(|e| SimulationError::Setup(e.to_string()))?;
+            stress_gradient(&self.grid, &stress.tau, &mut stress.gradient);
+            if let (Some(load), Some(f)) = (stress.contact_load.as_mut(), stress.stage.friction) {
+                // The parcels are still where the last sort put them, and the
+                // predictor has every ũp (validation requires it with friction).
+                load.measure(
+                    &self.grid,
+                    &self.sorter,
+                    &self.parcels,
+                    &self.species,
+                    &stress.drag_velocity,
+                    self.theta_p.as_slice(),
+                    self.gravity,
+                    self.dt,
+                    f.onset,
+                    f.min_load_share,
+                );
+            }
+            Ok(())
         }
-        let source = if stress.predictor {
-            // θp*: parcels moved with Eq. (38) (new fluid, no stress), kept in
-            // the box, mapped with Eq. (17).
-            let omega = self.grid.cell_volume();
-            let lo = DVec3::from_array(self.grid.origin());
-            let hi = DVec3::from_array(self.grid.upper());
+    }
+
+    widest_instructions! {
+        /// Step 5: the split velocity update, the move, walls and openings;
+        /// returns the forces the parcels felt, summed per chunk of parcels and
+        /// then in chunk order (the same bits for any thread count).
+        fn update_parcels(&mut self) -> ParticleForces [update_parcels_avx512, update_parcels_avx2, update_parcels_portable] {
+            let n = self.parcels.len();
+            // Every parcel's outcome is written below: only new slots need one.
+            self.outcome.resize(n, MoveOutcome::Inside);
+            let chunks = n.div_ceil(CHUNK);
+            if self.chunk_books.len() < chunks {
+                self.chunk_books.resize(chunks, ChunkBook::default());
+            }
+            let reaction = self
+                .stress
+                .as_ref()
+                .map_or(ContactReaction::Discarded, |s| s.stage.limiter.reaction);
+            let react = reaction != ContactReaction::Discarded;
+            // Only force chains need to know who pressed on the boundary.
+            let mark_boundary = reaction == ContactReaction::ForceChain;
+            let interp = &self.interp;
+            let grid = &self.grid;
+            let boundary = &self.boundary;
+            let walls = &self.walls;
+            let species = &self.species;
+            let drag = &self.drag;
+            let theta = self.theta_p.as_slice();
+            let fluid = &self.fluid_state;
+            let stress = self.stress.as_ref();
+            // With the predictor every parcel's ũp is already known.
+            let predicted = stress
+                .filter(|s| s.predictor)
+                .map(|s| s.drag_velocity.as_slice());
             let step = StepConstants {
                 dt: self.dt,
                 gravity: self.gravity,
             };
-            let (interp, parcels, species) = (&self.interp, &self.parcels, &self.species);
-            let (fluid, drag, dt) = (&self.fluid_state, &self.drag, self.dt);
-            let cells = self.grid.cell_count();
-            let per_part = parcels.len().div_ceil(PREDICTOR_PARTS).max(1);
-            // Parts in use (fewer than PREDICTOR_PARTS for a handful of parcels).
-            let used = parcels.len().div_ceil(per_part);
-            stress.drag_velocity.resize(parcels.len(), DVec3::ZERO);
-            stress.predicted_parts[..used * cells]
-                .par_chunks_mut(cells)
-                .zip(stress.drag_velocity.par_chunks_mut(per_part))
-                .enumerate()
-                .for_each(|(part, (field, tilde))| {
-                    field.fill(0.0);
-                    for (i, u_tilde) in tilde.iter_mut().enumerate() {
-                        let n = part * per_part + i;
-                        let st = interp.stencil(parcels.position[n]);
-                        let [uf, gp] = gather_faces_many(
-                            interp,
-                            &st,
-                            [&fluid.velocity, &fluid.pressure_gradient],
-                        );
-                        let rho = species[parcels.species[n] as usize].density;
-                        let u = drag_velocity(parcels.velocity[n], rho, drag[n], uf, gp, &step);
-                        *u_tilde = u;
-                        let x = (parcels.position[n] + dt * u).clamp(lo, hi);
-                        let st = interp.stencil(x);
-                        scatter(
-                            interp,
-                            OperatorSet::Cell,
-                            &st,
-                            field,
-                            parcels.parcel_volume(n) / omega,
-                        );
-                    }
-                });
-            let parts = &stress.predicted_parts;
-            stress
-                .predicted
-                .as_mut_slice()
+            let dt = self.dt;
+            let Parcels {
+                position,
+                velocity,
+                radius,
+                count,
+                species: kind,
+            } = &mut self.parcels;
+            let (radius, count, kind) = (&*radius, &*count, &*kind);
+            position
                 .par_chunks_mut(CHUNK)
+                .zip(velocity.par_chunks_mut(CHUNK))
+                .zip(self.outcome.par_chunks_mut(CHUNK))
+                .zip(self.chunk_books[..chunks].par_iter_mut())
                 .enumerate()
-                .for_each(|(c, out)| {
-                    for (i, v) in out.iter_mut().enumerate() {
-                        let cell = c * CHUNK + i;
-                        *v = (0..used).fold(0.0, |sum, part| sum + parts[part * cells + cell]);
-                    }
-                });
-            &stress.predicted
-        } else {
-            &self.theta_p
-        };
-        fill_stress(
-            &stress.model,
-            source,
-            stress.statistics.as_ref(),
-            &mut stress.tau,
-        )
-        .map_err(|e| SimulationError::Setup(e.to_string()))?;
-        stress_gradient(&self.grid, &stress.tau, &mut stress.gradient);
-        if let (Some(load), Some(f)) = (stress.contact_load.as_mut(), stress.stage.friction) {
-            // The parcels are still where the last sort put them, and the
-            // predictor has every ũp (validation requires it with friction).
-            load.measure(
-                &self.grid,
-                &self.sorter,
-                &self.parcels,
-                &self.species,
-                &stress.drag_velocity,
-                self.theta_p.as_slice(),
-                self.gravity,
-                self.dt,
-                f.onset,
-                f.min_load_share,
-            );
-        }
-        Ok(())
-    }
-
-    /// Step 5: the split velocity update, the move, walls and openings;
-    /// returns the forces the parcels felt, summed per chunk of parcels and
-    /// then in chunk order (the same bits for any thread count).
-    fn update_parcels(&mut self) -> ParticleForces {
-        let n = self.parcels.len();
-        // Every parcel's outcome is written below: only new slots need one.
-        self.outcome.resize(n, MoveOutcome::Inside);
-        let chunks = n.div_ceil(CHUNK);
-        if self.chunk_books.len() < chunks {
-            self.chunk_books.resize(chunks, ChunkBook::default());
-        }
-        let reaction = self
-            .stress
-            .as_ref()
-            .map_or(ContactReaction::Discarded, |s| s.stage.limiter.reaction);
-        let react = reaction != ContactReaction::Discarded;
-        // Only force chains need to know who pressed on the boundary.
-        let mark_boundary = reaction == ContactReaction::ForceChain;
-        let interp = &self.interp;
-        let grid = &self.grid;
-        let boundary = &self.boundary;
-        let walls = &self.walls;
-        let species = &self.species;
-        let drag = &self.drag;
-        let theta = self.theta_p.as_slice();
-        let fluid = &self.fluid_state;
-        let stress = self.stress.as_ref();
-        // With the predictor every parcel's ũp is already known.
-        let predicted = stress
-            .filter(|s| s.predictor)
-            .map(|s| s.drag_velocity.as_slice());
-        let step = StepConstants {
-            dt: self.dt,
-            gravity: self.gravity,
-        };
-        let dt = self.dt;
-        let Parcels {
-            position,
-            velocity,
-            radius,
-            count,
-            species: kind,
-        } = &mut self.parcels;
-        let (radius, count, kind) = (&*radius, &*count, &*kind);
-        position
-            .par_chunks_mut(CHUNK)
-            .zip(velocity.par_chunks_mut(CHUNK))
-            .zip(self.outcome.par_chunks_mut(CHUNK))
-            .zip(self.chunk_books[..chunks].par_iter_mut())
-            .enumerate()
-            .for_each(|(c, (((pos, vel), out), book))| {
-                let mut impulse = ParticleForces::default();
-                book.reactions.clear();
-                book.left = 0;
-                // Blocks of DRAG_LANES parcels: gather each parcel's values,
-                // then the split update and the move in SIMD lanes (a short
-                // block repeats its last parcel), then each parcel's books
-                // in parcel order.
-                let blocks = pos
-                    .chunks_mut(DRAG_LANES)
-                    .zip(vel.chunks_mut(DRAG_LANES))
-                    .zip(out.chunks_mut(DRAG_LANES));
-                for (b, ((pos, vel), out)) in blocks.enumerate() {
-                    let first = c * CHUNK + b * DRAG_LANES;
-                    let len = pos.len();
-                    let lane = |l: usize| l.min(len - 1);
-                    // Filled in place (see `drag_pass`).
-                    let mut gathered = [Gathered::default(); DRAG_LANES];
-                    let mut start = [DVec3::ZERO; DRAG_LANES];
-                    let mut parcel = [ParcelProperties {
-                        density: 0.0,
-                        radius: 0.0,
-                    }; DRAG_LANES];
-                    let mut d = [0.0; DRAG_LANES];
-                    // Each parcel's cell, from its stencil (the same cell as
-                    // `cell_index_of`, `tests/cell_agreement.rs`).
-                    let mut cells = [0usize; DRAG_LANES];
-                    for (l, g) in gathered.iter_mut().enumerate() {
-                        let (i, n) = (lane(l), first + lane(l));
-                        parcel[l] = ParcelProperties {
-                            density: species[kind[n] as usize].density,
-                            radius: radius[n],
-                        };
-                        d[l] = drag[n];
-                        let st = interp.stencil(pos[i]);
-                        let [ci, cj, ck] = st.cell.map(|c| c as usize);
-                        cells[l] = grid.cell_index(ci, cj, ck);
-                        match predicted {
-                            Some(tilde) => start[l] = tilde[n],
-                            None => {
-                                let [fluid_velocity, pressure_gradient] = gather_faces_many(
-                                    interp,
-                                    &st,
-                                    [&fluid.velocity, &fluid.pressure_gradient],
-                                );
-                                g.fluid_velocity = fluid_velocity;
-                                g.pressure_gradient = pressure_gradient;
-                                start[l] = vel[i];
-                            }
-                        }
-                        if let Some(s) = stress {
-                            g.stress_gradient = gather_faces(interp, &st, &s.gradient);
-                            g.volume_fraction = gather(interp, OperatorSet::Cell, &st, theta);
-                            if let Some(mean) = &s.mean {
-                                g.mean_velocity = gather_faces(interp, &st, &mean.velocity);
-                            }
-                            if let Some(load) = &s.contact_load {
-                                g.contact_load = load.at(cells[l]);
-                            }
-                        }
-                    }
-                    let stage = stress.map(|s| &s.stage);
-                    let split = match predicted {
-                        Some(_) => split_block(&start, &parcel, &d, &gathered, &step, stage),
-                        None => update_block(&start, &parcel, &d, &gathered, &step, stage),
-                    };
-                    let mut x = [DVec3::ZERO; DRAG_LANES];
-                    x[..len].copy_from_slice(pos);
-                    let mut v = [DVec3::ZERO; DRAG_LANES];
-                    for (v, split) in v.iter_mut().zip(&split) {
-                        *v = split.velocity;
-                    }
-                    let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
-                    move_block(
-                        grid,
-                        boundary,
-                        walls,
-                        &mut x[..len],
-                        &mut v[..len],
-                        &mut outcome[..len],
-                        dt,
-                    );
-                    for k in 0..len {
-                        let n = first + k;
-                        let split = &split[k];
-                        let u = split.velocity;
-                        let mass = parcel[k].density * count[n] * particle_volume(radius[n]);
-                        impulse.fluid += mass * (split.drag_velocity - vel[k] - dt * step.gravity);
-                        // Friction is the push of the boundary the bed rests on.
-                        impulse.stress += mass * (u - split.drag_velocity - split.friction);
-                        impulse.walls += mass * split.friction;
-                        if matches!(outcome[k], MoveOutcome::Left { .. }) {
-                            book.left += 1;
-                        } else {
-                            impulse.walls += mass * (v[k] - u);
-                        }
-                        if react && split.contact != DVec3::ZERO {
-                            // The reaction goes one cell toward rising τ (the
-                            // dense side); past the box the boundary takes it.
-                            let home_cell = cells[k];
-                            let home = grid.cell_ijk(home_cell);
-                            let grad = gathered[k].stress_gradient.to_array();
-                            for (a, (&j, &g)) in
-                                split.contact.to_array().iter().zip(&grad).enumerate()
-                            {
-                                if j == 0.0 {
-                                    continue;
+                .for_each(|(c, (((pos, vel), out), book))| {
+                    let mut impulse = ParticleForces::default();
+                    book.reactions.clear();
+                    book.left = 0;
+                    // Blocks of DRAG_LANES parcels: gather each parcel's values,
+                    // then the split update and the move in SIMD lanes (a short
+                    // block repeats its last parcel), then each parcel's books
+                    // in parcel order.
+                    let blocks = pos
+                        .chunks_mut(DRAG_LANES)
+                        .zip(vel.chunks_mut(DRAG_LANES))
+                        .zip(out.chunks_mut(DRAG_LANES));
+                    for (b, ((pos, vel), out)) in blocks.enumerate() {
+                        let first = c * CHUNK + b * DRAG_LANES;
+                        let len = pos.len();
+                        let lane = |l: usize| l.min(len - 1);
+                        // Filled in place (see `drag_pass`).
+                        let mut gathered = [Gathered::default(); DRAG_LANES];
+                        let mut start = [DVec3::ZERO; DRAG_LANES];
+                        let mut parcel = [ParcelProperties {
+                            density: 0.0,
+                            radius: 0.0,
+                        }; DRAG_LANES];
+                        let mut d = [0.0; DRAG_LANES];
+                        // Each parcel's cell, from its stencil (the same cell as
+                        // `cell_index_of`, `tests/cell_agreement.rs`).
+                        let mut cells = [0usize; DRAG_LANES];
+                        for (l, g) in gathered.iter_mut().enumerate() {
+                            let (i, n) = (lane(l), first + lane(l));
+                            parcel[l] = ParcelProperties {
+                                density: species[kind[n] as usize].density,
+                                radius: radius[n],
+                            };
+                            d[l] = drag[n];
+                            let st = interp.stencil(pos[i]);
+                            let [ci, cj, ck] = st.cell.map(|c| c as usize);
+                            cells[l] = grid.cell_index(ci, cj, ck);
+                            match predicted {
+                                Some(tilde) => start[l] = tilde[n],
+                                None => {
+                                    let [fluid_velocity, pressure_gradient] = gather_faces_many(
+                                        interp,
+                                        &st,
+                                        [&fluid.velocity, &fluid.pressure_gradient],
+                                    );
+                                    g.fluid_velocity = fluid_velocity;
+                                    g.pressure_gradient = pressure_gradient;
+                                    start[l] = vel[i];
                                 }
-                                let target = grid.neighbour(home, Axis::ALL[a], g > 0.0);
-                                if target.is_none() {
-                                    impulse.walls[a] += mass * j;
-                                    impulse.stress[a] -= mass * j;
-                                    if !mark_boundary {
+                            }
+                            if let Some(s) = stress {
+                                g.stress_gradient = gather_faces(interp, &st, &s.gradient);
+                                g.volume_fraction = gather(interp, OperatorSet::Cell, &st, theta);
+                                if let Some(mean) = &s.mean {
+                                    g.mean_velocity = gather_faces(interp, &st, &mean.velocity);
+                                }
+                                if let Some(load) = &s.contact_load {
+                                    g.contact_load = load.at(cells[l]);
+                                }
+                            }
+                        }
+                        let stage = stress.map(|s| &s.stage);
+                        let split = match predicted {
+                            Some(_) => split_block(&start, &parcel, &d, &gathered, &step, stage),
+                            None => update_block(&start, &parcel, &d, &gathered, &step, stage),
+                        };
+                        let mut x = [DVec3::ZERO; DRAG_LANES];
+                        x[..len].copy_from_slice(pos);
+                        let mut v = [DVec3::ZERO; DRAG_LANES];
+                        for (v, split) in v.iter_mut().zip(&split) {
+                            *v = split.velocity;
+                        }
+                        let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
+                        move_block(
+                            grid,
+                            boundary,
+                            walls,
+                            &mut x[..len],
+                            &mut v[..len],
+                            &mut outcome[..len],
+                            dt,
+                        );
+                        for k in 0..len {
+                            let n = first + k;
+                            let split = &split[k];
+                            let u = split.velocity;
+                            let mass = parcel[k].density * count[n] * particle_volume(radius[n]);
+                            impulse.fluid += mass * (split.drag_velocity - vel[k] - dt * step.gravity);
+                            // Friction is the push of the boundary the bed rests on.
+                            impulse.stress += mass * (u - split.drag_velocity - split.friction);
+                            impulse.walls += mass * split.friction;
+                            if matches!(outcome[k], MoveOutcome::Left { .. }) {
+                                book.left += 1;
+                            } else {
+                                impulse.walls += mass * (v[k] - u);
+                            }
+                            if react && split.contact != DVec3::ZERO {
+                                // The reaction goes one cell toward rising τ (the
+                                // dense side); past the box the boundary takes it.
+                                let home_cell = cells[k];
+                                let home = grid.cell_ijk(home_cell);
+                                let grad = gathered[k].stress_gradient.to_array();
+                                for (a, (&j, &g)) in
+                                    split.contact.to_array().iter().zip(&grad).enumerate()
+                                {
+                                    if j == 0.0 {
                                         continue;
                                     }
+                                    let target = grid.neighbour(home, Axis::ALL[a], g > 0.0);
+                                    if target.is_none() {
+                                        impulse.walls[a] += mass * j;
+                                        impulse.stress[a] -= mass * j;
+                                        if !mark_boundary {
+                                            continue;
+                                        }
+                                    }
+                                    book.reactions.push(Reaction {
+                                        // Past the box it only marks the cell as
+                                        // pressing on the boundary.
+                                        cell: target.map_or(PAST_THE_BOX, |c| c as u32),
+                                        home: home_cell as u32,
+                                        axis: a as u8,
+                                        upper: g > 0.0,
+                                        impulse: if target.is_some() { -mass * j } else { 0.0 },
+                                        donor_mass: mass,
+                                        donor_velocity: split.drag_velocity[a],
+                                    });
                                 }
-                                book.reactions.push(Reaction {
-                                    // Past the box it only marks the cell as
-                                    // pressing on the boundary.
-                                    cell: target.map_or(PAST_THE_BOX, |c| c as u32),
-                                    home: home_cell as u32,
-                                    axis: a as u8,
-                                    upper: g > 0.0,
-                                    impulse: if target.is_some() { -mass * j } else { 0.0 },
-                                    donor_mass: mass,
-                                    donor_velocity: split.drag_velocity[a],
-                                });
                             }
+                            pos[k] = x[k];
+                            vel[k] = v[k];
+                            out[k] = outcome[k];
                         }
-                        pos[k] = x[k];
-                        vel[k] = v[k];
-                        out[k] = outcome[k];
                     }
-                }
-                book.impulse = impulse;
-            });
-        let mut total = ParticleForces::default();
-        for book in &self.chunk_books[..chunks] {
-            total += book.impulse;
+                    book.impulse = impulse;
+                });
+            let mut total = ParticleForces::default();
+            for book in &self.chunk_books[..chunks] {
+                total += book.impulse;
+            }
+            total * (1.0 / self.dt)
         }
-        total * (1.0 / self.dt)
     }
 
     /// Share the contact reactions booked by `update_parcels` among the

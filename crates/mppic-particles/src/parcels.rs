@@ -424,60 +424,62 @@ impl CellSort {
         Self::default()
     }
 
-    /// Reorder every array of `parcels` by cell index, keeping the order of
-    /// parcels within a cell (stable), and record the cell offsets.
-    ///
-    /// The cells are found and the arrays moved in parallel (each sorted
-    /// slot gathers its parcel, so the threads never write the same place);
-    /// the counts and each parcel's slot are found in blocks of parcels, in
-    /// parallel on long arrays (`CellSort::place`). The order is the same
-    /// for any thread count. Parcels whose cells are already in order (a
-    /// bed at rest) are not moved; only the offsets are renewed.
-    pub fn sort(&mut self, grid: &Grid, parcels: &mut Parcels) {
-        let cells = grid.cell_count();
-        let len = parcels.len();
-        assert!(u32::try_from(len).is_ok(), "at most 2³² parcels per sorter");
-        // `place` writes every offset.
-        self.cell_offsets.resize(cells + 1, 0);
-        self.cell_of_parcel.resize(len, 0);
-        self.cell_of_parcel
-            .par_chunks_mut(SORT_CHUNK)
-            .zip(parcels.position.par_chunks(SORT_CHUNK))
-            .for_each(|(out, position)| {
-                for (c, &p) in out.iter_mut().zip(position) {
-                    *c = cell_index_of(grid, p) as u32;
-                }
-            });
-        // A stable sort of cells already in order moves no parcel: only
-        // the offsets may change (parcels that crossed into the next cell
-        // without passing another parcel). A bed at rest mostly takes this
-        // way: no parcel has crossed a cell face since the last sort.
-        if self
-            .cell_of_parcel
-            .par_windows(2)
-            .all(|pair| pair[0] <= pair[1])
-        {
-            self.offsets_of_sorted(cells);
-            return;
+    crate::widest_instructions! {
+        /// Reorder every array of `parcels` by cell index, keeping the order of
+        /// parcels within a cell (stable), and record the cell offsets.
+        ///
+        /// The cells are found and the arrays moved in parallel (each sorted
+        /// slot gathers its parcel, so the threads never write the same place);
+        /// the counts and each parcel's slot are found in blocks of parcels, in
+        /// parallel on long arrays (`CellSort::place`). The order is the same
+        /// for any thread count. Parcels whose cells are already in order (a
+        /// bed at rest) are not moved; only the offsets are renewed.
+        pub fn sort(&mut self, grid: &Grid, parcels: &mut Parcels) [sort_avx512, sort_avx2, sort_portable] {
+            let cells = grid.cell_count();
+            let len = parcels.len();
+            assert!(u32::try_from(len).is_ok(), "at most 2³² parcels per sorter");
+            // `place` writes every offset.
+            self.cell_offsets.resize(cells + 1, 0);
+            self.cell_of_parcel.resize(len, 0);
+            self.cell_of_parcel
+                .par_chunks_mut(SORT_CHUNK)
+                .zip(parcels.position.par_chunks(SORT_CHUNK))
+                .for_each(|(out, position)| {
+                    for (c, &p) in out.iter_mut().zip(position) {
+                        *c = cell_index_of(grid, p) as u32;
+                    }
+                });
+            // A stable sort of cells already in order moves no parcel: only
+            // the offsets may change (parcels that crossed into the next cell
+            // without passing another parcel). A bed at rest mostly takes this
+            // way: no parcel has crossed a cell face since the last sort.
+            if self
+                .cell_of_parcel
+                .par_windows(2)
+                .all(|pair| pair[0] <= pair[1])
+            {
+                self.offsets_of_sorted(cells);
+                return;
+            }
+            self.place(cells);
+            permute(
+                &mut parcels.position,
+                &mut self.scratch_vectors,
+                &self.source,
+            );
+            permute(
+                &mut parcels.velocity,
+                &mut self.scratch_vectors,
+                &self.source,
+            );
+            permute(&mut parcels.radius, &mut self.scratch_scalars, &self.source);
+            permute(&mut parcels.count, &mut self.scratch_scalars, &self.source);
+            permute(
+                &mut parcels.species,
+                &mut self.scratch_species,
+                &self.source,
+            );
         }
-        self.place(cells);
-        permute(
-            &mut parcels.position,
-            &mut self.scratch_vectors,
-            &self.source,
-        );
-        permute(
-            &mut parcels.velocity,
-            &mut self.scratch_vectors,
-            &self.source,
-        );
-        permute(&mut parcels.radius, &mut self.scratch_scalars, &self.source);
-        permute(&mut parcels.count, &mut self.scratch_scalars, &self.source);
-        permute(
-            &mut parcels.species,
-            &mut self.scratch_species,
-            &self.source,
-        );
     }
 
     /// The cell offsets of parcels whose `cell_of_parcel` is already in

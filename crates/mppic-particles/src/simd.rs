@@ -170,28 +170,34 @@ pub type Portable = F64x8;
 /// problem).
 pub const SIMD_ENV: &str = "MPPIC_SIMD";
 
-/// The lanes `on_best_lanes!`'s functions (the drag law) run on.
+/// The lanes `on_best_lanes!`'s functions (the drag law) run on, and the
+/// instructions `widest_instructions!`'s methods (the particle stages)
+/// are compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LaneKind {
     /// [`Portable`]: SSE2 on x86_64, [`F64x8`] elsewhere.
     Portable,
-    /// AVX2, two 256-bit registers per block.
+    /// AVX2, two 256-bit registers per block; for the particle stages,
+    /// all of x86-64-v3.
     Avx2,
-    /// AVX-512F, one 512-bit register per block.
+    /// AVX-512F, one 512-bit register per block; for the particle stages,
+    /// all of x86-64-v4 (AVX-512 F, BW, CD, DQ and VL, and v3).
     Avx512,
 }
 
 /// The lanes of this process: what [`SIMD_ENV`] names (`portable`, `avx2`
-/// or `avx512`) if the CPU runs it, else the widest the CPU has. Decided
-/// once per process (then an atomic load).
+/// or `avx512`) if the CPU runs it, else the widest the CPU has, where
+/// AVX2 needs all of x86-64-v3 and AVX-512 all of x86-64-v4 (every CPU
+/// with AVX-512 but the Xeon Phi has them). Decided once per process
+/// (then an atomic load).
 #[inline]
 pub fn lane_kind() -> LaneKind {
     static CHOICE: std::sync::OnceLock<LaneKind> = std::sync::OnceLock::new();
     *CHOICE.get_or_init(|| {
         #[cfg(target_arch = "x86_64")]
         {
-            let avx2 = std::arch::is_x86_feature_detected!("avx2");
-            let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+            let avx2 = x86_64_v3();
+            let avx512 = avx2 && x86_64_v4();
             let asked = std::env::var(SIMD_ENV).unwrap_or_default();
             match asked.as_str() {
                 "portable" => LaneKind::Portable,
@@ -206,6 +212,104 @@ pub fn lane_kind() -> LaneKind {
             LaneKind::Portable
         }
     })
+}
+
+/// A method whose body is compiled three times, for x86-64-v4 (AVX-512),
+/// for x86-64-v3 (AVX2) and for the target's baseline, and which runs the
+/// copy [`lane_kind`] picks: a stage's loops over its parcels, written
+/// once in plain Rust and the [`Portable`] lanes, run with the CPU's
+/// wider instructions.
+///
+/// ```ignore
+/// widest_instructions! {
+///     /// Docs of the method.
+///     fn map_coupling(&mut self) [map_coupling_avx512, map_coupling_avx2, map_coupling_portable] {
+///         /* body */
+///     }
+/// }
+/// ```
+///
+/// The three names in brackets are the copies' (private) names. Closures
+/// in the body are compiled for the instructions of the copy they are
+/// written in, so the per-chunk closures a stage hands to rayon, with
+/// their `#[inline(always)]` stencils, gathers and scatters, get the wide
+/// instructions too. The bits do not change: Rust never fuses a multiply
+/// and an add unless asked, so each operation is the same IEEE operation
+/// in every encoding (a run's checkpoint under each `MPPIC_SIMD` is
+/// compared byte for byte in `crates/mppic/tests/lanes.rs`). The lanes
+/// stay what the code says (only the drag law's widen, `on_best_lanes!`);
+/// what changes is the compiler's choice of encodings, registers and
+/// conversions, which made problem C's step 12–13 % shorter on one thread
+/// (the coupling map 21 %, the update 14 %; session 22,
+/// `docs/performance.md`).
+#[macro_export]
+macro_rules! widest_instructions {
+    (
+        $(#[$attr:meta])*
+        $vis:vis fn $name:ident $(<$($generic:ident: $bound:path),* $(,)?>)?
+            (&mut $this:ident $(, $arg:ident: $ty:ty)* $(,)?) $(-> $ret:ty)?
+            [$on_avx512:ident, $on_avx2:ident, $portable:ident]
+            $body:block
+    ) => {
+        $(#[$attr])*
+        #[inline]
+        $vis fn $name $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            match $crate::simd::lane_kind() {
+                $crate::simd::LaneKind::Avx512 => {
+                    // SAFETY: the CPU has AVX-512F (`lane_kind`).
+                    return unsafe { $this.$on_avx512($($arg),*) };
+                }
+                $crate::simd::LaneKind::Avx2 => {
+                    // SAFETY: the CPU has AVX2 (`lane_kind`).
+                    return unsafe { $this.$on_avx2($($arg),*) };
+                }
+                $crate::simd::LaneKind::Portable => {}
+            }
+            $this.$portable($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(
+            enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl,avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,popcnt"
+        )]
+        fn $on_avx512 $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)?
+            $body
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,popcnt")]
+        fn $on_avx2 $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)?
+            $body
+
+        #[inline(always)]
+        fn $portable $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)?
+            $body
+    };
+}
+
+/// Whether the CPU runs x86-64-v3 (AVX2, FMA, BMI1/2, LZCNT, MOVBE, F16C,
+/// POPCNT), which [`widest_instructions!`]'s AVX2 copies are compiled for.
+#[cfg(target_arch = "x86_64")]
+fn x86_64_v3() -> bool {
+    use std::arch::is_x86_feature_detected as has;
+    has!("avx2")
+        && has!("fma")
+        && has!("bmi1")
+        && has!("bmi2")
+        && has!("lzcnt")
+        && has!("movbe")
+        && has!("f16c")
+        && has!("popcnt")
+}
+
+/// Whether the CPU runs x86-64-v4's AVX-512 (F, BW, CD, DQ, VL), which
+/// [`widest_instructions!`]'s AVX-512 copies are compiled for with v3's.
+/// The DQ and VL parts matter: with AVX-512F alone problem C's update took
+/// 7.0 ms per step, with all of v4 6.5 (session 22).
+#[cfg(target_arch = "x86_64")]
+fn x86_64_v4() -> bool {
+    use std::arch::is_x86_feature_detected as has;
+    has!("avx512f") && has!("avx512bw") && has!("avx512cd") && has!("avx512dq") && has!("avx512vl")
 }
 
 /// Lanes in a block.

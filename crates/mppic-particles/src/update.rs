@@ -579,7 +579,7 @@ pub fn split_from_drag_velocity(
 /// arithmetic is short beside moving a block's vectors into lanes and out,
 /// which costs more in wider registers (in problem C's update pass AVX-512
 /// took 9.4–9.8 ms per step against SSE2's 7.8–8.0, `docs/performance.md`).
-#[inline]
+#[inline(always)]
 pub fn update_block(
     velocity: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
@@ -616,7 +616,7 @@ fn update_block_on<L: Lanes>(
 /// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in SIMD
 /// lanes, each the same bits as its own call (on the [`Portable`] lanes, as
 /// [`update_block`]).
-#[inline]
+#[inline(always)]
 pub fn split_block(
     u_tilde: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],

@@ -152,7 +152,7 @@ pub fn move_parcel(
 /// [`move_parcel`]'s crossings. Each parcel's result is the same bits as its
 /// own [`move_parcel`] call. The three slices have one length, 1 to
 /// [`DRAG_LANES`].
-#[inline]
+#[inline(always)]
 pub fn move_block(
     grid: &Grid,
     layout: &BoundaryLayout,

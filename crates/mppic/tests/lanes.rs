@@ -1,4 +1,5 @@
-//! The lanes picked at run time (the drag law on AVX2 or AVX-512, as
+//! The lanes and instructions picked at run time (the drag law on AVX2 or
+//! AVX-512 lanes and the particle stages compiled for x86-64-v3 or v4, as
 //! `MPPIC_SIMD` or the CPU says) give the same bits as the portable ones:
 //! a run's checkpoint is byte for byte the same whichever the process
 //! uses. On a CPU without AVX2 every run takes the portable lanes and the

@@ -240,7 +240,8 @@ pub fn lane_kind() -> LaneKind {
 /// stay what the code says (only the drag law's widen, `on_best_lanes!`);
 /// what changes is the compiler's choice of encodings, registers and
 /// conversions, which made problem C's step 12–13 % shorter on one thread
-/// (the coupling map 21 %, the update 14 %; session 22,
+/// with the v4 copies on a Zen 5 (the coupling map 21 %, the update 14 %;
+/// session 22) and 4–9 % with the v3 copies on a Zen 3 (session 23;
 /// `docs/performance.md`).
 #[macro_export]
 macro_rules! widest_instructions {
@@ -257,11 +258,11 @@ macro_rules! widest_instructions {
             #[cfg(target_arch = "x86_64")]
             match $crate::simd::lane_kind() {
                 $crate::simd::LaneKind::Avx512 => {
-                    // SAFETY: the CPU has AVX-512F (`lane_kind`).
+                    // SAFETY: the CPU has all of x86-64-v4 (`lane_kind`).
                     return unsafe { $this.$on_avx512($($arg),*) };
                 }
                 $crate::simd::LaneKind::Avx2 => {
-                    // SAFETY: the CPU has AVX2 (`lane_kind`).
+                    // SAFETY: the CPU has all of x86-64-v3 (`lane_kind`).
                     return unsafe { $this.$on_avx2($($arg),*) };
                 }
                 $crate::simd::LaneKind::Portable => {}

@@ -882,37 +882,14 @@ impl Simulation {
             let interp = &self.interp;
             let parcels = &self.parcels;
             let species = &self.species;
+            let set = |a: Axis| OperatorSet::Face(a);
             let targets = [
-                Target::new(
-                    mean.momentum.x.as_mut_slice(),
-                    interp,
-                    OperatorSet::Face(Axis::X),
-                ),
-                Target::new(
-                    mean.momentum.y.as_mut_slice(),
-                    interp,
-                    OperatorSet::Face(Axis::Y),
-                ),
-                Target::new(
-                    mean.momentum.z.as_mut_slice(),
-                    interp,
-                    OperatorSet::Face(Axis::Z),
-                ),
-                Target::new(
-                    mean.mass.x.as_mut_slice(),
-                    interp,
-                    OperatorSet::Face(Axis::X),
-                ),
-                Target::new(
-                    mean.mass.y.as_mut_slice(),
-                    interp,
-                    OperatorSet::Face(Axis::Y),
-                ),
-                Target::new(
-                    mean.mass.z.as_mut_slice(),
-                    interp,
-                    OperatorSet::Face(Axis::Z),
-                ),
+                Target::new(mean.momentum.x.as_mut_slice(), interp, set(Axis::X)),
+                Target::new(mean.momentum.y.as_mut_slice(), interp, set(Axis::Y)),
+                Target::new(mean.momentum.z.as_mut_slice(), interp, set(Axis::Z)),
+                Target::new(mean.mass.x.as_mut_slice(), interp, set(Axis::X)),
+                Target::new(mean.mass.y.as_mut_slice(), interp, set(Axis::Y)),
+                Target::new(mean.mass.z.as_mut_slice(), interp, set(Axis::Z)),
             ];
             ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
                 for n in range {

@@ -37,6 +37,7 @@ use mppic_grid::{Axis, BoundaryLayout, CellField, FaceFields, Grid};
 use mppic_interp::coloured::Target;
 use mppic_interp::{
     gather, gather_many, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet,
+    StencilBlock, STENCIL_LANES,
 };
 use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law, DRAG_LANES};
 use mppic_particles::friction::ContactLoad;
@@ -54,6 +55,9 @@ use mppic_particles::walls::{move_block, MoveOutcome, WallReflection};
 use mppic_particles::widest_instructions;
 use mppic_particles::{CellSort, DragInputs, DragLaw, DragModel, Parcels, Species, StressModel};
 use rayon::prelude::*;
+
+// The blocks of the drag law and of the update are blocks of stencils.
+const _: () = assert!(DRAG_LANES == STENCIL_LANES);
 
 use crate::case::{CaseFile, FeedVelocity};
 use crate::reaction::{Reaction, ReactionBook, PAST_THE_BOX};
@@ -709,16 +713,12 @@ impl Simulation {
                     OperatorSet::Cell,
                 )],
                 |_, range, sink| {
-                    for n in range {
-                        let st = interp.stencil(parcels.position[n]);
-                        sink.scatter(
-                            0,
-                            interp,
-                            OperatorSet::Cell,
-                            &st,
-                            parcels.parcel_volume(n) / omega,
-                        );
-                    }
+                    let start = range.start;
+                    interp.for_each_stencil(&parcels.position[range], |i, st| {
+                        let n = start + i;
+                        let volume = parcels.parcel_volume(n) / omega;
+                        sink.scatter(0, interp, OperatorSet::Cell, st, volume);
+                    });
                 },
             );
         }
@@ -753,6 +753,7 @@ impl Simulation {
                 .par_chunks_mut(CHUNK)
                 .enumerate()
                 .for_each(|(c, out)| {
+                    let mut stencils = StencilBlock::default();
                     // Blocks of DRAG_LANES parcels: gather their inputs, then
                     // one call of the law. A short last block repeats its last
                     // parcel, so every parcel goes through the same code.
@@ -761,6 +762,13 @@ impl Simulation {
                         // Filled in place: an array built by `from_fn` is moved
                         // with a `memcpy`.
                         let mut inputs = [DragInputs::default(); DRAG_LANES];
+                        // Only the gathers the law reads (a constant D reads
+                        // none, Stokes drag no slip).
+                        let needs_stencils = reads.fluid_fraction || reads.slip_speed;
+                        if needs_stencils {
+                            let at = &parcels.position[first..first + block.len()];
+                            interp.stencil_block(at, &mut stencils);
+                        }
                         for (l, input) in inputs.iter_mut().enumerate() {
                             let n = first + l.min(block.len() - 1);
                             *input = DragInputs {
@@ -769,12 +777,10 @@ impl Simulation {
                                 fluid_fraction: 1.0,
                                 slip_speed: 0.0,
                             };
-                            // Only the gathers the law reads (a constant D
-                            // reads none, Stokes drag no slip).
-                            if !(reads.fluid_fraction || reads.slip_speed) {
+                            if !needs_stencils {
                                 continue;
                             }
-                            let st = interp.stencil(parcels.position[n]);
+                            let st = stencils.lane(l.min(block.len() - 1));
                             if reads.fluid_fraction {
                                 let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
                                 input.fluid_fraction = (1.0 - theta_p).max(MIN_FLUID_FRACTION);
@@ -818,8 +824,9 @@ impl Simulation {
                 Target::interleaved(fz, interp, set(Axis::Z), FLUX_SUMS),
             ];
             ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
-                for n in range {
-                    let st = interp.stencil(parcels.position[n]);
+                let start = range.start;
+                interp.for_each_stencil(&parcels.position[range], |i, st| {
+                    let n = start + i;
                     let rho = species[parcels.species[n] as usize].density;
                     let volume = parcels.parcel_volume(n); // n V
                     let d = drag[n];
@@ -840,7 +847,7 @@ impl Simulation {
                                 a,
                                 interp,
                                 OperatorSet::Face(axis),
-                                &st,
+                                st,
                                 [
                                     mass * d * w_old,
                                     volume * w_old,
@@ -852,7 +859,7 @@ impl Simulation {
                                 3 + a,
                                 interp,
                                 axis,
-                                &st,
+                                st,
                                 weights,
                                 [
                                     volume * ddt * w_old,
@@ -865,7 +872,7 @@ impl Simulation {
                     axis!(Axis::X);
                     axis!(Axis::Y);
                     axis!(Axis::Z);
-                }
+                });
             });
         }
     }
@@ -892,8 +899,9 @@ impl Simulation {
                 Target::new(mean.mass.z.as_mut_slice(), interp, set(Axis::Z)),
             ];
             ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
-                for n in range {
-                    let st = interp.stencil(parcels.position[n]);
+                let start = range.start;
+                interp.for_each_stencil(&parcels.position[range], |i, st| {
+                    let n = start + i;
                     let mass = parcels.parcel_mass(n, species);
                     let u = parcels.velocity[n].to_array();
                     // Per axis, as in `map_coupling`: constant axes.
@@ -901,14 +909,14 @@ impl Simulation {
                         ($axis:expr) => {{
                             let axis: Axis = $axis;
                             let a = axis.index();
-                            sink.scatter(a, interp, OperatorSet::Face(axis), &st, mass * u[a]);
-                            sink.scatter(3 + a, interp, OperatorSet::Face(axis), &st, mass);
+                            sink.scatter(a, interp, OperatorSet::Face(axis), st, mass * u[a]);
+                            sink.scatter(3 + a, interp, OperatorSet::Face(axis), st, mass);
                         }};
                     }
                     axis!(Axis::X);
                     axis!(Axis::Y);
                     axis!(Axis::Z);
-                }
+                });
             });
             for axis in Axis::ALL {
                 let (m, _) = mean.momentum.component(axis);
@@ -953,26 +961,38 @@ impl Simulation {
                     .enumerate()
                     .for_each(|(part, (field, tilde))| {
                         field.fill(0.0);
-                        for (i, u_tilde) in tilde.iter_mut().enumerate() {
-                            let n = part * per_part + i;
-                            let st = interp.stencil(parcels.position[n]);
-                            let [uf, gp] = gather_faces_many(
-                                interp,
-                                &st,
-                                [&fluid.velocity, &fluid.pressure_gradient],
-                            );
-                            let rho = species[parcels.species[n] as usize].density;
-                            let u = drag_velocity(parcels.velocity[n], rho, drag[n], uf, gp, &step);
-                            *u_tilde = u;
-                            let x = (parcels.position[n] + dt * u).clamp(lo, hi);
-                            let st = interp.stencil(x);
-                            scatter(
-                                interp,
-                                OperatorSet::Cell,
-                                &st,
-                                field,
-                                parcels.parcel_volume(n) / omega,
-                            );
+                        let (mut at, mut to) = (StencilBlock::default(), StencilBlock::default());
+                        // Blocks of parcels: the stencils where they are, the
+                        // gathers and ũp, the stencils where ũp takes them,
+                        // then the scatters in parcel order.
+                        for (b, tilde) in tilde.chunks_mut(STENCIL_LANES).enumerate() {
+                            let first = part * per_part + b * STENCIL_LANES;
+                            let len = tilde.len();
+                            interp.stencil_block(&parcels.position[first..first + len], &mut at);
+                            let mut moved = [DVec3::ZERO; STENCIL_LANES];
+                            for (l, u_tilde) in tilde.iter_mut().enumerate() {
+                                let n = first + l;
+                                let [uf, gp] = gather_faces_many(
+                                    interp,
+                                    &at.lane(l),
+                                    [&fluid.velocity, &fluid.pressure_gradient],
+                                );
+                                let rho = species[parcels.species[n] as usize].density;
+                                let u0 = parcels.velocity[n];
+                                let u = drag_velocity(u0, rho, drag[n], uf, gp, &step);
+                                *u_tilde = u;
+                                moved[l] = (parcels.position[n] + dt * u).clamp(lo, hi);
+                            }
+                            interp.stencil_block(&moved[..len], &mut to);
+                            for l in 0..len {
+                                scatter(
+                                    interp,
+                                    OperatorSet::Cell,
+                                    &to.lane(l),
+                                    field,
+                                    parcels.parcel_volume(first + l) / omega,
+                                );
+                            }
                         }
                     });
                 let parts = &stress.predicted_parts;
@@ -1072,6 +1092,7 @@ impl Simulation {
                 .enumerate()
                 .for_each(|(c, (((pos, vel), out), book))| {
                     let mut impulse = ParticleForces::default();
+                    let mut stencils = StencilBlock::default();
                     book.reactions.clear();
                     book.left = 0;
                     // Blocks of DRAG_LANES parcels: gather each parcel's values,
@@ -1097,6 +1118,7 @@ impl Simulation {
                         // Each parcel's cell, from its stencil (the same cell as
                         // `cell_index_of`, `tests/cell_agreement.rs`).
                         let mut cells = [0usize; DRAG_LANES];
+                        interp.stencil_block(pos, &mut stencils);
                         for (l, g) in gathered.iter_mut().enumerate() {
                             let (i, n) = (lane(l), first + lane(l));
                             parcel[l] = ParcelProperties {
@@ -1104,7 +1126,7 @@ impl Simulation {
                                 radius: radius[n],
                             };
                             d[l] = drag[n];
-                            let st = interp.stencil(pos[i]);
+                            let st = stencils.lane(i);
                             let [ci, cj, ck] = st.cell.map(|c| c as usize);
                             cells[l] = grid.cell_index(ci, cj, ck);
                             match predicted {

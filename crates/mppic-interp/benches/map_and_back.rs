@@ -5,7 +5,9 @@
 //! momentum weight to each of the three face sets, and gather of the three
 //! face velocities and the cell volume fraction. Sorted by cell (coloured,
 //! deterministic parallel) and unsorted (sequential scatter), on one thread
-//! and on all threads.
+//! and on all threads. `stencils_problem_c`: the stencils alone of problem
+//! C's sorted parcels, one parcel at a time and in blocks of
+//! `STENCIL_LANES` (`Interpolator::stencil_block`).
 
 use std::hint::black_box;
 
@@ -13,7 +15,9 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::DVec3;
 use mppic_grid::{Axis, Grid};
 use mppic_interp::coloured::Target;
-use mppic_interp::{gather, scatter, ColouredScatter, Interpolator, OperatorSet};
+use mppic_interp::{
+    gather, scatter, ColouredScatter, Interpolator, OperatorSet, ParcelStencil, StencilBlock,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -186,5 +190,44 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// A sum over a stencil's parts, so that none of it is left uncomputed.
+fn digest(st: &ParcelStencil) -> f64 {
+    let mut sum = 0.0;
+    for a in 0..3 {
+        let (c, f) = (st.centre[a], st.face[a]);
+        sum += c.w_lo + c.w_hi + f.w_lo + f.w_hi;
+        sum += (c.lo + c.hi + f.lo + f.hi + st.nearest_face[a] + st.cell[a]) as f64;
+    }
+    sum
+}
+
+fn stencils(c: &mut Criterion) {
+    let size = &SIZES[1];
+    let s = setup(size, true);
+    let mut group = c.benchmark_group("stencils_problem_c");
+    group.throughput(Throughput::Elements(size.parcels as u64));
+    group.sample_size(20);
+    group.bench_function("one_at_a_time", |b| {
+        b.iter(|| {
+            let p = black_box(&s.positions);
+            p.iter().map(|p| digest(&s.interp.stencil(*p))).sum::<f64>()
+        })
+    });
+    group.bench_function("blocks", |b| {
+        b.iter(|| {
+            let mut sum = 0.0;
+            let mut block = StencilBlock::default();
+            for chunk in black_box(&s.positions).chunks(mppic_interp::STENCIL_LANES) {
+                s.interp.stencil_block(chunk, &mut block);
+                for l in 0..chunk.len() {
+                    sum += digest(&block.lane(l));
+                }
+            }
+            sum
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench, stencils);
 criterion_main!(benches);

@@ -32,6 +32,76 @@ fn index_of(u: f64) -> u32 {
     unsafe { u.to_int_unchecked::<u32>() }
 }
 
+/// [`index_of`] as an `i32`, for whole lanes at once: packed conversions
+/// from `f64` go to signed 32-bit integers (and back from them), so the
+/// lanes of [`AxisMap::all_lanes`] stay in SIMD registers. The same value
+/// as [`index_of`]: `u` lies in `[0, n + ½]` with `n < 2³¹ − 1`
+/// ([`AxisMap::new`] checks the cell count).
+#[inline(always)]
+fn lane_index_of(u: f64) -> i32 {
+    debug_assert!(
+        (0.0..2.0e9).contains(&u),
+        "node coordinate {u} out of range"
+    );
+    // SAFETY: `u` is finite and in `[0, 2³¹)` (see above), where the
+    // conversion is defined and equals `u as i32`.
+    unsafe { u.to_int_unchecked::<i32>() }
+}
+
+/// How many parcels [`AxisMap::all_lanes`] and
+/// [`crate::Interpolator::stencil_block`] take at once.
+pub const STENCIL_LANES: usize = 8;
+
+/// [`AxisMap::all`] of [`STENCIL_LANES`] positions along one axis, each
+/// quantity as an array over the lanes (structure of arrays): lane `l`
+/// holds what [`AxisMap::all`] gives for position `l`. Only what cannot be
+/// had from the rest is stored: each lower weight is 1 minus the upper one
+/// (so computed in `all` too), the face operator's lower node is the cell
+/// and its upper node the next face, and the centre operator's upper node
+/// is its lower one plus [`AxisLanes::centre_step`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AxisLanes {
+    /// Centre operator: lower node per lane.
+    pub centre_lo: [u32; STENCIL_LANES],
+    /// Centre operator: weight of the upper node per lane.
+    pub centre_w_hi: [f64; STENCIL_LANES],
+    /// The cell per lane, which is the face operator's lower node.
+    pub cell: [u32; STENCIL_LANES],
+    /// Face operator: weight of the upper face per lane.
+    pub face_w_hi: [f64; STENCIL_LANES],
+    /// The nearest face per lane.
+    pub nearest_face: [u32; STENCIL_LANES],
+    /// The centre operator's upper node less its lower one: 1, or 0 on an
+    /// axis of one cell.
+    pub centre_step: u32,
+}
+
+impl AxisLanes {
+    /// Lane `l` as [`AxisMap::all`] returns it: `(centre, face,
+    /// nearest_face, cell)`.
+    #[inline(always)]
+    pub fn lane(&self, l: usize) -> (AxisStencil, AxisStencil, u32, u32) {
+        let (lo, cell) = (self.centre_lo[l], self.cell[l]);
+        let (centre_w_hi, face_w_hi) = (self.centre_w_hi[l], self.face_w_hi[l]);
+        (
+            AxisStencil {
+                lo,
+                hi: lo + self.centre_step,
+                w_lo: 1.0 - centre_w_hi,
+                w_hi: centre_w_hi,
+            },
+            AxisStencil {
+                lo: cell,
+                hi: cell + 1,
+                w_lo: 1.0 - face_w_hi,
+                w_hi: face_w_hi,
+            },
+            self.nearest_face[l],
+            cell,
+        )
+    }
+}
+
 /// One axis of the grid as seen by the interpolation: origin, inverse
 /// spacing and cell count.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +118,10 @@ impl AxisMap {
         assert!(
             cells >= 1 && h > 0.0,
             "an axis needs ≥ 1 cell of positive size"
+        );
+        assert!(
+            cells < i32::MAX as usize,
+            "an axis needs fewer than 2³¹ − 1 cells"
         );
         Self {
             origin,
@@ -102,6 +176,47 @@ impl AxisMap {
         };
         let nearest = index_of(u + 0.5).min(n);
         (self.centre_of_unit(u), face, nearest, cell)
+    }
+
+    /// [`AxisMap::all`] of [`STENCIL_LANES`] positions `x` (m) at once,
+    /// into `out`: each step over all the lanes, so that the compiler can
+    /// take the lanes into SIMD registers (a stencil one parcel at a time
+    /// is a chain of scalar conversions, about 13 ns a parcel for the three
+    /// axes). Lane `l` is the same bits as `all(x[l])`: the clamps are the
+    /// same comparisons, and the node indices the same integers, converted
+    /// as `i32` here (packed conversions go to and from signed integers;
+    /// [`AxisMap::new`] keeps the cell count below 2³¹ − 1).
+    #[inline(always)]
+    pub fn all_lanes(&self, x: &[f64; STENCIL_LANES], out: &mut AxisLanes) {
+        let n = self.cells as i32;
+        let top = self.cells as f64;
+        let mut u = [0.0; STENCIL_LANES];
+        for (u, &x) in u.iter_mut().zip(x) {
+            // `unit`, lane by lane.
+            let s = (x - self.origin) * self.inv_h;
+            let s = if s > 0.0 { s } else { 0.0 };
+            *u = if s < top { s } else { top };
+        }
+        for (l, &u) in u.iter().enumerate() {
+            let cell = lane_index_of(u).min(n - 1);
+            out.cell[l] = cell as u32;
+            out.face_w_hi[l] = u - cell as f64;
+            out.nearest_face[l] = lane_index_of(u + 0.5).min(n) as u32;
+        }
+        if self.cells == 1 {
+            // `centre_of_unit`'s one-cell operator: node 0, weight 1.
+            out.centre_lo = [0; STENCIL_LANES];
+            out.centre_w_hi = [0.0; STENCIL_LANES];
+            out.centre_step = 0;
+            return;
+        }
+        for (l, &u) in u.iter().enumerate() {
+            let s = u - 0.5;
+            let lo = lane_index_of(if s > 0.0 { s } else { 0.0 }).min(n - 2);
+            out.centre_lo[l] = lo as u32;
+            out.centre_w_hi[l] = (s - lo as f64).clamp(0.0, 1.0);
+        }
+        out.centre_step = 1;
     }
 
     /// The centre operator for a position already in cell units.

@@ -62,11 +62,11 @@ mod row;
 pub mod scatter;
 pub mod stencil;
 
-pub use axis::{AxisMap, AxisStencil};
+pub use axis::{AxisLanes, AxisMap, AxisStencil, STENCIL_LANES};
 pub use coloured::{ColouredScatter, LayerSink};
 pub use gradient::centre_gradient_weights;
 pub use scatter::{
     for_each_flux_node, for_each_node, for_each_weighted_flux_node, gather, gather_many, scatter,
     scatter_flux, FluxWeights,
 };
-pub use stencil::{Interpolator, OperatorSet, ParcelStencil};
+pub use stencil::{Interpolator, OperatorSet, ParcelStencil, StencilBlock};

@@ -3,7 +3,7 @@
 use glam::DVec3;
 use mppic_grid::{Axis, Grid};
 
-use crate::axis::{AxisMap, AxisStencil};
+use crate::axis::{AxisLanes, AxisMap, AxisStencil, STENCIL_LANES};
 
 /// Which of the four operator sets (Sec. III.A).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -58,6 +58,34 @@ impl ParcelStencil {
             OperatorSet::Face(Axis::X) => [self.face[0], self.centre[1], self.centre[2]],
             OperatorSet::Face(Axis::Y) => [self.centre[0], self.face[1], self.centre[2]],
             OperatorSet::Face(Axis::Z) => [self.centre[0], self.centre[1], self.face[2]],
+        }
+    }
+}
+
+/// The stencils of up to [`STENCIL_LANES`] parcels, built at once by
+/// [`Interpolator::stencil_block`] (structure of arrays, one
+/// [`AxisLanes`] per axis); [`StencilBlock::lane`] is each parcel's
+/// [`ParcelStencil`]. Built in place: a block is kept and refilled, since
+/// one returned by value (over a kilobyte) is moved with a `memcpy`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StencilBlock {
+    /// x, y and z.
+    pub axes: [AxisLanes; 3],
+}
+
+impl StencilBlock {
+    /// Lane `l`'s stencil: the same as [`Interpolator::stencil`] of that
+    /// lane's position.
+    #[inline(always)]
+    pub fn lane(&self, l: usize) -> ParcelStencil {
+        let (cx, fx, nx, kx) = self.axes[0].lane(l);
+        let (cy, fy, ny, ky) = self.axes[1].lane(l);
+        let (cz, fz, nz, kz) = self.axes[2].lane(l);
+        ParcelStencil {
+            centre: [cx, cy, cz],
+            face: [fx, fy, fz],
+            nearest_face: [nx, ny, nz],
+            cell: [kx, ky, kz],
         }
     }
 }
@@ -119,6 +147,49 @@ impl Interpolator {
         }
     }
 
+    /// The stencils of 1 to [`STENCIL_LANES`] parcels at `positions` (m)
+    /// into `block`, every step over all the lanes at once (see
+    /// [`AxisMap::all_lanes`]); the spare lanes repeat the last parcel.
+    /// Lane `l` is the same bits as `stencil(positions[l])`.
+    ///
+    /// # Panics
+    /// If `positions` is empty or longer than [`STENCIL_LANES`].
+    #[inline(always)]
+    pub fn stencil_block(&self, positions: &[DVec3], block: &mut StencilBlock) {
+        let len = positions.len();
+        assert!(
+            (1..=STENCIL_LANES).contains(&len),
+            "a stencil block takes 1 to {STENCIL_LANES} positions"
+        );
+        // Lane by lane, not `copy_from_slice`: a copy of a run-time length
+        // is a call of `memcpy`.
+        let mut coordinates = [[0.0; STENCIL_LANES]; 3];
+        for l in 0..STENCIL_LANES {
+            let p = positions[l.min(len - 1)];
+            coordinates[0][l] = p.x;
+            coordinates[1][l] = p.y;
+            coordinates[2][l] = p.z;
+        }
+        let [x, y, z] = &mut block.axes;
+        self.axes[0].all_lanes(&coordinates[0], x);
+        self.axes[1].all_lanes(&coordinates[1], y);
+        self.axes[2].all_lanes(&coordinates[2], z);
+    }
+
+    /// `f(i, stencil of positions[i])` for every position in order, the
+    /// stencils built [`STENCIL_LANES`] at a time by
+    /// [`Interpolator::stencil_block`].
+    #[inline(always)]
+    pub fn for_each_stencil(&self, positions: &[DVec3], mut f: impl FnMut(usize, &ParcelStencil)) {
+        let mut stencils = StencilBlock::default();
+        for (b, block) in positions.chunks(STENCIL_LANES).enumerate() {
+            self.stencil_block(block, &mut stencils);
+            for l in 0..block.len() {
+                f(b * STENCIL_LANES + l, &stencils.lane(l));
+            }
+        }
+    }
+
     /// The linear cell index of the cell holding `position`.
     #[inline]
     pub fn cell_index(&self, position: DVec3) -> usize {
@@ -149,5 +220,56 @@ impl Interpolator {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mppic_grid::Grid;
+
+    /// Positions along a line through and past the box, with the
+    /// boundaries, the cell centres and faces, and non-finite values.
+    fn positions(grid: &Grid) -> Vec<DVec3> {
+        let lo = DVec3::from_array(grid.origin());
+        let hi = DVec3::from_array(grid.upper());
+        let mut out = Vec::new();
+        for i in -7..=53 {
+            let t = i as f64 / 46.0;
+            out.push(lo + (hi - lo) * DVec3::new(t, 1.0 - t, 0.5 * t + 0.25));
+        }
+        out.extend([
+            lo,
+            hi,
+            (lo + hi) * 0.5,
+            DVec3::new(f64::NAN, hi.y, -0.0),
+            DVec3::new(f64::INFINITY, f64::NEG_INFINITY, lo.z),
+        ]);
+        out
+    }
+
+    #[test]
+    fn block_stencils_are_the_single_stencils_bit_for_bit() {
+        // Axes of one, two and several cells.
+        for cells in [[1, 2, 7], [5, 1, 3], [4, 6, 1]] {
+            let spacing = [0.1, 0.03, 0.07];
+            let grid = Grid::new(cells, spacing, [-0.2, 0.1, 0.0]).unwrap();
+            let interp = Interpolator::new(&grid);
+            let p = positions(&grid);
+            let mut seen = 0;
+            interp.for_each_stencil(&p, |i, st| {
+                assert_eq!(*st, interp.stencil(p[i]), "position {:?}", p[i]);
+                // Weights compared as bits too (−0 against +0, say).
+                let single = interp.stencil(p[i]);
+                let pairs = st.centre.iter().zip(&single.centre);
+                for (a, b) in pairs.chain(st.face.iter().zip(&single.face)) {
+                    let bits = |s: &AxisStencil| (s.w_lo.to_bits(), s.w_hi.to_bits());
+                    assert_eq!(bits(a), bits(b), "position {:?}", p[i]);
+                }
+                assert_eq!(i, seen);
+                seen += 1;
+            });
+            assert_eq!(seen, p.len());
+        }
     }
 }

@@ -1,11 +1,14 @@
 //! Properties of the operator sets (issue 2): partition of unity,
 //! non-negativity, 8-node compact support, exact reproduction of linear
 //! fields away from walls, and global conservation of the scatter — also in
-//! the wall half cells and exactly on faces, edges and corners.
+//! the wall half cells and exactly on faces, edges and corners; and the
+//! stencils built a block at a time are those built one at a time.
 
 use glam::DVec3;
 use mppic_grid::{Axis, Grid};
-use mppic_interp::{gather, gather_many, scatter, Interpolator, OperatorSet};
+use mppic_interp::{
+    gather, gather_many, scatter, Interpolator, OperatorSet, StencilBlock, STENCIL_LANES,
+};
 use proptest::prelude::*;
 
 fn grid_strategy() -> impl Strategy<Value = Grid> {
@@ -272,6 +275,44 @@ proptest! {
             let mut weighted = Vec::new();
             mppic_interp::for_each_weighted_flux_node(&interp, axis, &st, &weights, |n, f| weighted.push((n, f.to_bits())));
             prop_assert_eq!(&plain, &weighted);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// `stencil_block` gives every lane the bits of `stencil`, for blocks of
+    /// 1 to STENCIL_LANES parcels in the box, on its faces and centres, and
+    /// outside it (clamped the same way).
+    #[test]
+    fn block_stencils_are_single_stencils(grid in grid_strategy(),
+        pts in prop::collection::vec((prop::array::uniform3(-0.2f64..=1.2),
+            prop::array::uniform3(any::<bool>()), prop::array::uniform3(0u32..100)), 1..=STENCIL_LANES)) {
+        let interp = Interpolator::new(&grid);
+        let positions: Vec<DVec3> = pts
+            .iter()
+            .map(|&(u, snap, lattice)| {
+                // Outside the unit range: past the walls, not snapped.
+                let inside = u.iter().all(|u| (0.0..=1.0).contains(u));
+                position_in(&grid, u, if inside { snap } else { [false; 3] }, lattice)
+            })
+            .collect();
+        let mut block = StencilBlock::default();
+        interp.stencil_block(&positions, &mut block);
+        for (l, p) in positions.iter().enumerate() {
+            let (got, want) = (block.lane(l), interp.stencil(*p));
+            prop_assert_eq!(got, want);
+            let pairs = got.centre.iter().zip(&want.centre).chain(got.face.iter().zip(&want.face));
+            for (a, b) in pairs {
+                prop_assert_eq!(a.w_lo.to_bits(), b.w_lo.to_bits());
+                prop_assert_eq!(a.w_hi.to_bits(), b.w_hi.to_bits());
+            }
+        }
+        // The spare lanes are the last parcel's.
+        let last = interp.stencil(positions[positions.len() - 1]);
+        for l in positions.len()..STENCIL_LANES {
+            prop_assert_eq!(block.lane(l), last);
         }
     }
 }

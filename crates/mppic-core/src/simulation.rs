@@ -762,6 +762,10 @@ impl Simulation {
                         // Filled in place: an array built by `from_fn` is moved
                         // with a `memcpy`.
                         let mut inputs = [DragInputs::default(); DRAG_LANES];
+                        // Each parcel's slip uf − up, whose lengths are taken
+                        // after the loop, all lanes at once (one at a time,
+                        // each square root held up its lane's store).
+                        let mut slip = [[0.0; DRAG_LANES]; 3];
                         // Only the gathers the law reads (a constant D reads
                         // none, Stokes drag no slip).
                         let needs_stencils = reads.fluid_fraction || reads.slip_speed;
@@ -787,7 +791,16 @@ impl Simulation {
                             }
                             if reads.slip_speed {
                                 let uf = gather_faces(interp, &st, velocity);
-                                input.slip_speed = (uf - parcels.velocity[n]).length();
+                                let [x, y, z] = (uf - parcels.velocity[n]).to_array();
+                                (slip[0][l], slip[1][l], slip[2][l]) = (x, y, z);
+                            }
+                        }
+                        if reads.slip_speed {
+                            // `DVec3::length`'s sum, lane by lane.
+                            let [x, y, z] = &slip;
+                            for (l, input) in inputs.iter_mut().enumerate() {
+                                let squared = x[l] * x[l] + y[l] * y[l] + z[l] * z[l];
+                                input.slip_speed = squared.sqrt();
                             }
                         }
                         let d = law.coefficients(&inputs);
@@ -834,6 +847,16 @@ impl Simulation {
                     let w_old = 1.0 / (1.0 + ddt);
                     let u = parcels.velocity[n].to_array();
                     let mass = rho * volume;
+                    // What all three axes scatter, worked out once: the
+                    // scatters write through raw pointers, so the compiler
+                    // does not reuse a value across them, and took this
+                    // parcel's division by ρ three times (the same
+                    // expressions, so the same bits).
+                    let drag_sum = mass * d * w_old;
+                    let inertia_sum = volume * w_old;
+                    let drag_flux = volume * ddt * w_old;
+                    let pressure_flux = volume * dt * w_old / rho;
+                    let mass_d = mass * d;
                     // Written out per axis rather than as a loop over the axes,
                     // so that each axis's strides and stencil parts are
                     // constants of its copy (as a loop the axis stayed a
@@ -848,12 +871,7 @@ impl Simulation {
                                 interp,
                                 OperatorSet::Face(axis),
                                 st,
-                                [
-                                    mass * d * w_old,
-                                    volume * w_old,
-                                    mass * d * explicit,
-                                    volume,
-                                ],
+                                [drag_sum, inertia_sum, mass_d * explicit, volume],
                             );
                             sink.scatter_flux_many(
                                 3 + a,
@@ -861,11 +879,7 @@ impl Simulation {
                                 axis,
                                 st,
                                 weights,
-                                [
-                                    volume * ddt * w_old,
-                                    volume * dt * w_old / rho,
-                                    volume * explicit,
-                                ],
+                                [drag_flux, pressure_flux, volume * explicit],
                             );
                         }};
                     }

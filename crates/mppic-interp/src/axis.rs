@@ -18,25 +18,13 @@ pub struct AxisStencil {
 
 /// `u` truncated to a node index. Every caller's `u` is a [`AxisMap::unit`]
 /// value (or that plus ½, or its lower clamp at 0 minus ½ and clamped
-/// again), so it lies in `[0, n + ½]`, is never NaN and fits a `u32`: the
-/// truncation is one instruction, without the saturating `as u32`'s checks
-/// for NaN and for the range, which this value cannot need.
-#[inline(always)]
-fn index_of(u: f64) -> u32 {
-    debug_assert!(
-        (0.0..4.0e9).contains(&u),
-        "node coordinate {u} out of range"
-    );
-    // SAFETY: `u` is finite and in `[0, 2³²)` (see above), where the
-    // conversion is defined and equals `u as u32`.
-    unsafe { u.to_int_unchecked::<u32>() }
-}
-
-/// [`index_of`] as an `i32`, for whole lanes at once: packed conversions
-/// from `f64` go to signed 32-bit integers (and back from them), so the
-/// lanes of [`AxisMap::all_lanes`] stay in SIMD registers. The same value
-/// as [`index_of`]: `u` lies in `[0, n + ½]` with `n < 2³¹ − 1`
-/// ([`AxisMap::new`] checks the cell count).
+/// again), so it lies in `[0, n + ½]` with `n < 2³¹ − 1` ([`AxisMap::new`]
+/// checks the cell count), is never NaN and fits an `i32`: the truncation
+/// is one instruction, without the saturating `as`'s checks for NaN and
+/// for the range, which this value cannot need, and for whole lanes at
+/// once one packed instruction (packed conversions from `f64` go to signed
+/// 32-bit integers and back), so the lanes of [`AxisMap::all_lanes`] stay
+/// in SIMD registers.
 #[inline(always)]
 fn lane_index_of(u: f64) -> i32 {
     debug_assert!(
@@ -46,6 +34,12 @@ fn lane_index_of(u: f64) -> i32 {
     // SAFETY: `u` is finite and in `[0, 2³¹)` (see above), where the
     // conversion is defined and equals `u as i32`.
     unsafe { u.to_int_unchecked::<i32>() }
+}
+
+/// [`lane_index_of`] of one position, as the `u32` the stencils hold.
+#[inline(always)]
+fn index_of(u: f64) -> u32 {
+    lane_index_of(u) as u32
 }
 
 /// How many parcels [`AxisMap::all_lanes`] and

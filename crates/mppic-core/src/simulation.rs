@@ -713,9 +713,7 @@ impl Simulation {
                     OperatorSet::Cell,
                 )],
                 |_, range, sink| {
-                    let start = range.start;
-                    interp.for_each_stencil(&parcels.position[range], |i, st| {
-                        let n = start + i;
+                    interp.for_each_stencil(&parcels.position, range, |n, st| {
                         let volume = parcels.parcel_volume(n) / omega;
                         sink.scatter(0, interp, OperatorSet::Cell, st, volume);
                     });
@@ -749,6 +747,9 @@ impl Simulation {
             let theta = self.theta_p.as_slice();
             let velocity = &self.fluid_state.velocity;
             let reads = law.reads();
+            // Only the gathers the law reads (a constant D reads none,
+            // Stokes drag no slip).
+            let needs_stencils = reads.fluid_fraction || reads.slip_speed;
             self.drag
                 .par_chunks_mut(CHUNK)
                 .enumerate()
@@ -766,9 +767,6 @@ impl Simulation {
                         // after the loop, all lanes at once (one at a time,
                         // each square root held up its lane's store).
                         let mut slip = [[0.0; DRAG_LANES]; 3];
-                        // Only the gathers the law reads (a constant D reads
-                        // none, Stokes drag no slip).
-                        let needs_stencils = reads.fluid_fraction || reads.slip_speed;
                         if needs_stencils {
                             let at = &parcels.position[first..first + block.len()];
                             interp.stencil_block(at, &mut stencils);
@@ -784,7 +782,8 @@ impl Simulation {
                             if !needs_stencils {
                                 continue;
                             }
-                            let st = stencils.lane(l.min(block.len() - 1));
+                            // A spare lane's stencil is the last parcel's.
+                            let st = stencils.lane(l);
                             if reads.fluid_fraction {
                                 let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
                                 input.fluid_fraction = (1.0 - theta_p).max(MIN_FLUID_FRACTION);
@@ -837,9 +836,7 @@ impl Simulation {
                 Target::interleaved(fz, interp, set(Axis::Z), FLUX_SUMS),
             ];
             ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
-                let start = range.start;
-                interp.for_each_stencil(&parcels.position[range], |i, st| {
-                    let n = start + i;
+                interp.for_each_stencil(&parcels.position, range, |n, st| {
                     let rho = species[parcels.species[n] as usize].density;
                     let volume = parcels.parcel_volume(n); // n V
                     let d = drag[n];
@@ -852,11 +849,11 @@ impl Simulation {
                     // does not reuse a value across them, and took this
                     // parcel's division by ρ three times (the same
                     // expressions, so the same bits).
-                    let drag_sum = mass * d * w_old;
+                    let mass_d = mass * d;
+                    let drag_sum = mass_d * w_old;
                     let inertia_sum = volume * w_old;
                     let drag_flux = volume * ddt * w_old;
                     let pressure_flux = volume * dt * w_old / rho;
-                    let mass_d = mass * d;
                     // Written out per axis rather than as a loop over the axes,
                     // so that each axis's strides and stencil parts are
                     // constants of its copy (as a loop the axis stayed a
@@ -913,9 +910,7 @@ impl Simulation {
                 Target::new(mean.mass.z.as_mut_slice(), interp, set(Axis::Z)),
             ];
             ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
-                let start = range.start;
-                interp.for_each_stencil(&parcels.position[range], |i, st| {
-                    let n = start + i;
+                interp.for_each_stencil(&parcels.position, range, |n, st| {
                     let mass = parcels.parcel_mass(n, species);
                     let u = parcels.velocity[n].to_array();
                     // Per axis, as in `map_coupling`: constant axes.

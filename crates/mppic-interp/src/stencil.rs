@@ -1,5 +1,7 @@
 //! The four trilinear operator sets (Eq. 11) and a parcel's stencil.
 
+use std::ops::Range;
+
 use glam::DVec3;
 use mppic_grid::{Axis, Grid};
 
@@ -176,16 +178,25 @@ impl Interpolator {
         self.axes[2].all_lanes(&coordinates[2], z);
     }
 
-    /// `f(i, stencil of positions[i])` for every position in order, the
-    /// stencils built [`STENCIL_LANES`] at a time by
+    /// `f(n, stencil of positions[n])` for every `n` of `range` in order,
+    /// the stencils built [`STENCIL_LANES`] at a time by
     /// [`Interpolator::stencil_block`].
+    ///
+    /// # Panics
+    /// If `range` reaches past the end of `positions`.
     #[inline(always)]
-    pub fn for_each_stencil(&self, positions: &[DVec3], mut f: impl FnMut(usize, &ParcelStencil)) {
+    pub fn for_each_stencil(
+        &self,
+        positions: &[DVec3],
+        range: Range<usize>,
+        mut f: impl FnMut(usize, &ParcelStencil),
+    ) {
+        let start = range.start;
         let mut stencils = StencilBlock::default();
-        for (b, block) in positions.chunks(STENCIL_LANES).enumerate() {
+        for (b, block) in positions[range].chunks(STENCIL_LANES).enumerate() {
             self.stencil_block(block, &mut stencils);
             for l in 0..block.len() {
-                f(b * STENCIL_LANES + l, &stencils.lane(l));
+                f(start + b * STENCIL_LANES + l, &stencils.lane(l));
             }
         }
     }
@@ -256,8 +267,9 @@ mod tests {
             let grid = Grid::new(cells, spacing, [-0.2, 0.1, 0.0]).unwrap();
             let interp = Interpolator::new(&grid);
             let p = positions(&grid);
-            let mut seen = 0;
-            interp.for_each_stencil(&p, |i, st| {
+            // From the second position: the indices given are the slice's.
+            let mut seen = 1;
+            interp.for_each_stencil(&p, 1..p.len(), |i, st| {
                 assert_eq!(*st, interp.stencil(p[i]), "position {:?}", p[i]);
                 // Weights compared as bits too (−0 against +0, say).
                 let single = interp.stencil(p[i]);

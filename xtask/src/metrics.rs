@@ -259,8 +259,23 @@ pub fn fit_line(t: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
     Some((my - b * mt, b, r2))
 }
 
+/// The top of α's fit window, as a share of the box half height
+/// (BENCHMARKS.md, problem B: 60 %, before the layer feels the walls).
+pub const FIT_WINDOW_TOP: f64 = 0.6;
+
+/// Whether a run of problem B is past both fit windows: each half width
+/// measured at this step (the mixing zone's and the zone connected to the
+/// interface; `None` where there is none) lies above [`FIT_WINDOW_TOP`] of
+/// the box half height `half_height` (m), so that the step's samples enter
+/// neither fit.
+pub fn past_fit_windows(widths: [Option<f64>; 2], half_height: f64) -> bool {
+    let top = FIT_WINDOW_TOP * half_height;
+    widths.iter().all(|h| h.is_none_or(|h| h > top))
+}
+
 /// α of h = α A g t²: the slope of √h against t over the window where
-/// 3 cells ≤ h ≤ 60 % of the box half height, squared, over A g; with R².
+/// 3 cells ≤ h ≤ [`FIT_WINDOW_TOP`] of the box half height, squared, over
+/// A g; with R².
 pub fn fit_alpha(
     times: &[f64],
     h: &[f64],
@@ -271,7 +286,7 @@ pub fn fit_alpha(
 ) -> Option<(f64, f64, usize)> {
     let (mut t, mut y) = (Vec::new(), Vec::new());
     for (&ti, &hi) in times.iter().zip(h) {
-        if hi >= 3.0 * cell && hi <= 0.6 * half_height {
+        if hi >= 3.0 * cell && hi <= FIT_WINDOW_TOP * half_height {
             t.push(ti);
             y.push(hi.sqrt());
         }
@@ -348,6 +363,34 @@ mod reference_tests {
             n > 5 && (fitted - alpha).abs() < 1e-12 && r2 > 0.999999,
             "{fitted} {r2}"
         );
+    }
+
+    /// A run stops once both half widths lie above the fit window's top;
+    /// a width on the top is still in the window, and a zone not found at
+    /// this step holds nothing back.
+    #[test]
+    fn a_run_is_past_the_fit_windows_when_both_widths_are() {
+        let half = 0.1;
+        let top = FIT_WINDOW_TOP * half;
+        let above = top * (1.0 + 1e-9);
+        assert!(past_fit_windows([Some(above), Some(above)], half));
+        assert!(!past_fit_windows([Some(above), Some(top)], half));
+        assert!(!past_fit_windows([Some(0.5 * top), Some(above)], half));
+        assert!(past_fit_windows([None, Some(above)], half));
+        assert!(!past_fit_windows([Some(top), None], half));
+        // A width past the window is outside the fit, one on its top inside.
+        let fit = |h: f64| {
+            fit_alpha(
+                &[0.1, 0.2, 0.3, 0.4],
+                &[0.01, 0.02, 0.04, h],
+                0.5,
+                2.0,
+                0.001,
+                half,
+            )
+        };
+        assert_eq!(fit(above).unwrap().2, 3);
+        assert_eq!(fit(top).unwrap().2, 4);
     }
 
     #[test]

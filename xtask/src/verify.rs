@@ -434,19 +434,22 @@ pub fn problem_b(file: &str, atwood: f64, size: Size) -> Vec<Row> {
                 c.join(" ")
             );
         }
-        // Past the fit windows the layer feels the walls: stop there.
-        let mut past = [true, true];
-        if let Some(h) = metrics::connected_half_width(&p, &z, 0.2) {
+        let connected_h = metrics::connected_half_width(&p, &z, 0.2);
+        if let Some(h) = connected_h {
             connected_times.push(sim.time());
             connected.push(h);
-            past[0] = h > 0.75 * half_height;
         }
-        if let Some(h) = metrics::mixing_half_width(&p, &z, 0.2) {
+        let h = metrics::mixing_half_width(&p, &z, 0.2);
+        if let Some(h) = h {
             times.push(sim.time());
             widths.push(h);
-            past[1] = h > 0.75 * half_height;
         }
-        stop = past == [true, true];
+        // Past the top of both fit windows the layer feels the walls: stop
+        // there. (Until session 25 the runs went on to 75 % of the half
+        // height: 11–14 % more steps, the costliest, and at the paper's size
+        // every fit took the same samples with either stop, no half width
+        // coming back into its window once out of it.)
+        stop = metrics::past_fit_windows([connected_h, h], half_height);
     }
     let seconds = started.elapsed().as_secs_f64();
     let t_end = times.last().copied().unwrap_or(end);

@@ -1506,6 +1506,43 @@ impl FaceSet {
         r
     }
 
+    /// Splits the nodes `nodes` into runs and calls `each(run, inner)` on
+    /// them in order: `inner` is true for a run of consecutive nodes
+    /// strictly inside the set's box (off every face of it: `Interior`,
+    /// with all seven matrix entries, stored one row after another), false
+    /// for the others.
+    #[inline(always)]
+    fn for_row_runs(
+        &self,
+        nodes: std::ops::Range<usize>,
+        mut each: impl FnMut(std::ops::Range<usize>, bool),
+    ) {
+        let [d0, d1, d2] = self.dims;
+        let mut idx = nodes.start;
+        while idx < nodes.end {
+            let row = idx / d0;
+            let row_end = ((row + 1) * d0).min(nodes.end);
+            let (j, k) = (row % d1, row / d1);
+            if j == 0 || j + 1 == d1 || k == 0 || k + 1 == d2 || d0 < 3 {
+                each(idx..row_end, false);
+            } else {
+                // Nodes 1 ..= d0 − 2 of the row are inner.
+                let start = idx.max(row * d0 + 1).min(row_end);
+                let end = row_end.min(row * d0 + d0 - 1).max(start);
+                if idx < start {
+                    each(idx..start, false);
+                }
+                if start < end {
+                    each(start..end, true);
+                }
+                if end < row_end {
+                    each(end..row_end, false);
+                }
+            }
+            idx = row_end;
+        }
+    }
+
     /// Rows `off..off + y.len()` of y = A x with the momentum matrix, each
     /// row summed in its stored order (callers run chunks of rows in
     /// parallel on large sets).
@@ -1513,11 +1550,56 @@ impl FaceSet {
     /// A row with all seven entries (every node not next to the set's
     /// boundary) is stored as −z, −y, −x, diagonal, +x, +y, +z neighbours
     /// (the construction above) and read in that order; shorter rows find
-    /// each entry's column from its direction ([`column`]).
+    /// each entry's column from its direction ([`column`]). Runs of inner
+    /// rows ([`FaceSet::for_row_runs`]) are read as such, without looking
+    /// up each row's length.
     #[inline]
     fn apply_rows(&self, x: &[f64], off: usize, y: &mut [f64]) {
-        for (t, yi) in y.iter_mut().enumerate() {
-            *yi = self.row_times(x, off + t);
+        self.for_row_runs(off..off + y.len(), |run, inner| {
+            if inner {
+                let (first, len) = (run.start, run.len());
+                self.inner_rows_times(x, first, &mut y[first - off..first - off + len]);
+            } else {
+                for row in run {
+                    y[row - off] = self.row_times(x, row);
+                }
+            }
+        });
+    }
+
+    /// (A x) of the inner rows `first..first + out.len()` (see
+    /// [`FaceSet::for_row_runs`]) into `out`: [`FaceSet::row_times`] of each,
+    /// the seven entries in the same order.
+    #[inline(always)]
+    fn inner_rows_times(&self, x: &[f64], first: usize, out: &mut [f64]) {
+        let len = out.len();
+        let [sx, sy, sz] = self.strides;
+        let start = self.row_ptr[first] as usize;
+        let values = &self.values[start..start + 7 * len];
+        let (below, above) = (
+            &x[first - sz..first - sz + len],
+            &x[first + sz..first + sz + len],
+        );
+        let (south, north) = (
+            &x[first - sy..first - sy + len],
+            &x[first + sy..first + sy + len],
+        );
+        let (west, east) = (
+            &x[first - sx..first - sx + len],
+            &x[first + sx..first + sx + len],
+        );
+        let here = &x[first..first + len];
+        for (t, (out, a)) in out.iter_mut().zip(values.chunks_exact(7)).enumerate() {
+            debug_assert_eq!(self.row_ptr[first + t] as usize, start + 7 * t);
+            let mut v = 0.0;
+            v += a[0] * below[t];
+            v += a[1] * south[t];
+            v += a[2] * west[t];
+            v += a[3] * here[t];
+            v += a[4] * east[t];
+            v += a[5] * north[t];
+            v += a[6] * above[t];
+            *out = v;
         }
     }
 
@@ -1803,26 +1885,199 @@ impl FaceSet {
             partials,
             [Reduce::Max, Reduce::Max, Reduce::Max],
             |o, [gc, rc]| {
-                let (mut all, mut m, mut den) = (0.0f64, 0.0f64, 0.0f64);
-                for t in 0..rc.len() {
-                    let idx = o + t;
-                    let grad = self.gradient_at(p, idx, inv_h);
-                    gc[t] = grad;
-                    let rhs = self.rhs_at(u, idx, grad, blend);
-                    let ri = rhs - self.row_times(u, idx);
-                    rc[t] = ri;
-                    all = all.max(ri.abs());
-                    if self.kind[idx] != NodeKind::Fixed {
-                        m = m.max(ri.abs());
-                        den = den.max(
-                            self.base_rhs[idx].abs()
-                                + (self.c[idx] * grad).abs()
-                                + (self.a_p[idx] * u[idx]).abs(),
-                        );
-                    }
-                }
-                [all, m, den]
+                let mut acc = [0.0f64; 3];
+                let inputs = (p, u, blend, inv_h);
+                self.for_row_runs(o..o + rc.len(), |run, inner| {
+                    self.residual_run(inputs, run, inner, o, [&mut *gc, &mut *rc], &mut acc);
+                });
+                acc
             },
         )
+    }
+
+    /// [`FaceSet::residual_pass`] on the nodes `nodes` of a chunk starting at
+    /// node `o` (its slices `gc`, `rc`), folding into `acc` = [max |r|, max
+    /// |r| over the unknown nodes, the momentum scale]. A run of `inner`
+    /// nodes ([`FaceSet::for_row_runs`]) without the deferred correction
+    /// goes the short way: each is `Interior`, so its gradient and
+    /// right-hand side are those of the general loop without its per-node
+    /// cases, and A u is [`FaceSet::inner_rows_times`] (into `rc`, then
+    /// replaced by r).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn residual_run(
+        &self,
+        (p, u, blend, inv_h): (&[f64], &[f64], f64, f64),
+        nodes: std::ops::Range<usize>,
+        inner: bool,
+        o: usize,
+        [gc, rc]: [&mut [f64]; 2],
+        acc: &mut [f64; 3],
+    ) {
+        if !inner || blend != 0.0 {
+            let [all, m, den] = acc;
+            for idx in nodes {
+                let t = idx - o;
+                let grad = self.gradient_at(p, idx, inv_h);
+                gc[t] = grad;
+                let rhs = self.rhs_at(u, idx, grad, blend);
+                let ri = rhs - self.row_times(u, idx);
+                rc[t] = ri;
+                *all = all.max(ri.abs());
+                if self.kind[idx] != NodeKind::Fixed {
+                    *m = m.max(ri.abs());
+                    *den = den.max(
+                        self.base_rhs[idx].abs()
+                            + (self.c[idx] * grad).abs()
+                            + (self.a_p[idx] * u[idx]).abs(),
+                    );
+                }
+            }
+            return;
+        }
+        let [all, m, den] = acc;
+        let (first, len) = (nodes.start, nodes.len());
+        let (gc, rc) = (
+            &mut gc[first - o..first - o + len],
+            &mut rc[first - o..first - o + len],
+        );
+        self.inner_rows_times(u, first, rc);
+        let cells = &self.cells[first..first + len];
+        let (base, c, a_p) = (
+            &self.base_rhs[first..first + len],
+            &self.c[first..first + len],
+            &self.a_p[first..first + len],
+        );
+        let here = &u[first..first + len];
+        for t in 0..len {
+            debug_assert!(self.kind[first + t] == NodeKind::Interior);
+            let [lo, up] = cells[t];
+            let grad = (p[up as usize] - p[lo as usize]) * inv_h;
+            gc[t] = grad;
+            let ri = (base[t] - c[t] * grad) - rc[t];
+            rc[t] = ri;
+            *all = all.max(ri.abs());
+            *m = m.max(ri.abs());
+            *den = den.max(base[t].abs() + (c[t] * grad).abs() + (a_p[t] * here[t]).abs());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Coupling, FluidProperties, FluidState};
+    use mppic_grid::{Patch, PatchRegion};
+
+    /// Values in [lo, hi) from a seed (a linear congruential sequence).
+    fn noise(n: usize, seed: u64, lo: f64, hi: f64) -> Vec<f64> {
+        let mut s = seed.wrapping_mul(6364136223846793005) | 1;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                lo + (hi - lo) * ((s >> 11) as f64 / (1u64 << 53) as f64)
+            })
+            .collect()
+    }
+
+    /// A solver after a few steps of flow through a box with a velocity
+    /// inlet over part of its floor, an opening on top and walls elsewhere,
+    /// with particle sums on every face: matrices whose rows differ, and
+    /// rows of every kind (fixed, pressure, interior, short and full).
+    fn stepped_solver() -> (FluidSolver, FluidState) {
+        let grid = Grid::from_extent([6, 5, 7], [0.06, 0.05, 0.07], [0.0; 3]).unwrap();
+        let inlet = Patch {
+            name: "inlet".into(),
+            side: Side::ZMin,
+            region: PatchRegion::Rectangle {
+                min: [0.01, 0.01],
+                max: [0.04, 0.03],
+            },
+            kind: BoundaryKind::VelocityInlet {
+                superficial_velocity: 0.4,
+            },
+        };
+        let top = Patch {
+            name: "top".into(),
+            side: Side::ZMax,
+            region: PatchRegion::Whole,
+            kind: BoundaryKind::PressureOpening { pressure: 0.0 },
+        };
+        let boundary = BoundaryLayout::new(&grid, vec![inlet, top]).unwrap();
+        let mut fluid = FluidSolver::new(
+            &grid,
+            &boundary,
+            FluidProperties { density: 1.2 },
+            FluidSettings::default(),
+        )
+        .unwrap();
+        let mut state = FluidState::at_rest(&grid);
+        let mut coupling = Coupling::zeros(&grid);
+        let om = grid.cell_volume();
+        let v = noise(coupling.x.drag.len(), 1, 0.0, 0.2 * om);
+        for (n, value) in coupling
+            .x
+            .particle_volume
+            .as_mut_slice()
+            .iter_mut()
+            .enumerate()
+        {
+            *value = v[n];
+        }
+        let drag = noise(coupling.z.drag.len(), 2, 0.0, 5.0);
+        coupling.z.drag.as_mut_slice().copy_from_slice(&drag);
+        for _ in 0..3 {
+            fluid
+                .step(&mut state, &coupling, [0.0, 0.0, -9.8], 1e-3)
+                .unwrap();
+        }
+        (fluid, state)
+    }
+
+    /// The inner rows' short ways give every row's bits of the general
+    /// one: A x over windows of rows that start and end inside rows and
+    /// runs, and the residual pass (∇p, r and its three maxima) against
+    /// the general loop over all nodes.
+    #[test]
+    fn inner_rows_give_the_general_rows_bits() {
+        let (fluid, state) = stepped_solver();
+        let p = state.pressure.as_slice();
+        for (a, set) in fluid.sets.iter().enumerate() {
+            let n = set.len();
+            let inner = (0..n)
+                .filter(|&r| {
+                    let ijk = node_ijk(r, set.dims);
+                    (0..3).all(|b| ijk[b] > 0 && ijk[b] + 1 < set.dims[b])
+                })
+                .count();
+            assert!(inner > 0 && inner < n, "set {a}: {inner} inner of {n}");
+            let x = noise(n, 10 + a as u64, -1.0, 1.0);
+            let general: Vec<u64> = (0..n).map(|r| set.row_times(&x, r).to_bits()).collect();
+            for (off, len) in [
+                (0, n),
+                (1, n - 1),
+                (3, 17),
+                (set.dims[0] + 1, 2 * set.dims[0] + 3),
+            ] {
+                let mut y = vec![f64::NAN; len];
+                set.apply_rows(&x, off, &mut y);
+                let got: Vec<u64> = y.iter().map(|v| v.to_bits()).collect();
+                assert_eq!(got, general[off..off + len], "set {a}, rows {off}+{len}");
+            }
+            let u = noise(n, 20 + a as u64, -0.5, 0.5);
+            let (mut grad, mut r) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+            let mut partials = Vec::new();
+            let pass = set.residual_pass(None, p, &u, 0.0, [&mut grad, &mut r], &mut partials);
+            let (mut grad_g, mut r_g) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+            let mut acc = [0.0; 3];
+            let inputs = (p, u.as_slice(), 0.0, 1.0 / set.h);
+            set.residual_run(inputs, 0..n, false, 0, [&mut grad_g, &mut r_g], &mut acc);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&grad), bits(&grad_g), "set {a}: ∇p");
+            assert_eq!(bits(&r), bits(&r_g), "set {a}: r");
+            assert_eq!(bits(&pass), bits(&acc), "set {a}: maxima");
+        }
     }
 }

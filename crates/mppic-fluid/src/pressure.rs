@@ -412,7 +412,7 @@ impl Stencil {
     /// # Safety
     /// `x` must point to `self.len()` cells, and no other thread may write
     /// the cells this row reads (those of the other colour) meanwhile.
-    #[inline]
+    #[inline(always)]
     unsafe fn gs_row(
         &self,
         b: &[f64],

@@ -1519,11 +1519,14 @@ impl FaceSet {
     ) {
         let [d0, d1, d2] = self.dims;
         let mut idx = nodes.start;
+        // The row of `idx` and its (j, k), divided out once and then
+        // stepped.
+        let mut row = idx / d0.max(1);
+        let (mut j, mut k) = (row % d1.max(1), row / d1.max(1));
         while idx < nodes.end {
-            let row = idx / d0;
             let row_end = ((row + 1) * d0).min(nodes.end);
-            let (j, k) = (row % d1, row / d1);
-            if j == 0 || j + 1 == d1 || k == 0 || k + 1 == d2 || d0 < 3 {
+            let edge_row = j == 0 || j + 1 == d1 || k == 0 || k + 1 == d2 || d0 < 3;
+            if edge_row {
                 each(idx..row_end, false);
             } else {
                 // Nodes 1 ..= d0 − 2 of the row are inner.
@@ -1540,6 +1543,12 @@ impl FaceSet {
                 }
             }
             idx = row_end;
+            row += 1;
+            j += 1;
+            if j == d1 {
+                j = 0;
+                k += 1;
+            }
         }
     }
 

@@ -1912,7 +1912,6 @@ impl FaceSet {
     /// right-hand side are those of the general loop without its per-node
     /// cases, and A u is [`FaceSet::inner_rows_times`] (into `rc`, then
     /// replaced by r).
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn residual_run(
         &self,
@@ -1993,8 +1992,9 @@ mod tests {
 
     /// A solver after a few steps of flow through a box with a velocity
     /// inlet over part of its floor, an opening on top and walls elsewhere,
-    /// with particle sums on every face: matrices whose rows differ, and
-    /// rows of every kind (fixed, pressure, interior, short and full).
+    /// with particle volume on the x faces and drag on the z faces:
+    /// matrices whose rows differ, and rows of every kind (fixed,
+    /// pressure, interior, short and full).
     fn stepped_solver() -> (FluidSolver, FluidState) {
         let grid = Grid::from_extent([6, 5, 7], [0.06, 0.05, 0.07], [0.0; 3]).unwrap();
         let inlet = Patch {

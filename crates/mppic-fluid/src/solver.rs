@@ -1578,7 +1578,10 @@ impl FaceSet {
 
     /// (A x) of the inner rows `first..first + out.len()` (see
     /// [`FaceSet::for_row_runs`]) into `out`: [`FaceSet::row_times`] of each,
-    /// the seven entries in the same order.
+    /// the seven entries in the same order. Written out rather than through
+    /// a helper shared with `row_times` (an array of the seven values
+    /// handed to one function): that version gave the same bits and made
+    /// B's fluid stage 6–10 % longer late in its run.
     #[inline(always)]
     fn inner_rows_times(&self, x: &[f64], first: usize, out: &mut [f64]) {
         let len = out.len();

@@ -21,7 +21,7 @@ pub struct BenchResult {
     pub stages: StageTimes,
     /// Each stage's median over the timed steps (s per step), in the
     /// order of [`StageTimes::named`].
-    pub median_stages: [f64; 6],
+    pub median_stages: [f64; 5],
     /// Wall time of the timed steps (s).
     pub wall: f64,
     /// The median step's wall time (s): on a shared machine steady where
@@ -45,8 +45,7 @@ pub struct Iterations {
 }
 
 fn add(a: &mut StageTimes, b: &StageTimes) {
-    a.drag += b.drag;
-    a.map_coupling += b.map_coupling;
+    a.drag_and_map += b.drag_and_map;
     a.fluid += b.fluid;
     a.stress += b.stress;
     a.update += b.update;

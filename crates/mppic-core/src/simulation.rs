@@ -39,7 +39,7 @@ use mppic_interp::{
     gather, gather_many, scatter, ColouredScatter, FluxWeights, Interpolator, OperatorSet,
     StencilBlock, STENCIL_LANES,
 };
-use mppic_particles::drag::{ConstantLaw, HinderedStokesLaw, Snider2001Law, DRAG_LANES};
+use mppic_particles::drag::{ConstantLaw, DragReads, HinderedStokesLaw, Snider2001Law, DRAG_LANES};
 use mppic_particles::friction::ContactLoad;
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector, InjectorState};
 use mppic_particles::ledger::MassLedger;
@@ -227,10 +227,9 @@ impl std::ops::Mul<f64> for ParticleForces {
 /// Wall time of each stage of one step (s).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StageTimes {
-    /// Drag coefficients (step 1).
-    pub drag: f64,
-    /// Face-node sums and mean velocity (step 2).
-    pub map_coupling: f64,
+    /// Drag coefficients and the face-node sums (steps 1 and 2, one pass),
+    /// and the mean velocity.
+    pub drag_and_map: f64,
     /// Fluid momentum and pressure (step 3).
     pub fluid: f64,
     /// Particle stress and the predictor (step 4).
@@ -244,10 +243,9 @@ pub struct StageTimes {
 
 impl StageTimes {
     /// The stages as (name, seconds), in step order.
-    pub fn named(&self) -> [(&'static str, f64); 6] {
+    pub fn named(&self) -> [(&'static str, f64); 5] {
         [
-            ("drag", self.drag),
-            ("map to faces", self.map_coupling),
+            ("drag + map to faces", self.drag_and_map),
             ("fluid solve", self.fluid),
             ("stress", self.stress),
             ("update + move", self.update),
@@ -317,7 +315,7 @@ pub struct Simulation {
     layer_offsets: Vec<usize>,
     fluid: FluidSolver,
     fluid_state: FluidState,
-    /// The face-node sums, accumulated node by node by `map_coupling` and
+    /// The face-node sums, accumulated node by node by `drag_and_map_with` and
     /// read in place by the fluid.
     coupling: PackedCoupling,
     theta_p: CellField,
@@ -722,108 +720,47 @@ impl Simulation {
         }
     }
 
-    /// Step 1: each parcel's drag coefficient D (1/s), Eqs. (29)–(31).
-    fn compute_drag(&mut self) {
+    /// Steps 1 and 2: each parcel's drag coefficient D (1/s), Eqs. (29)–(31),
+    /// and the face-node sums that use it, in one pass over the parcels.
+    fn drag_and_map(&mut self) {
         let fluid = &self.case.fluid;
         match self.case.drag {
-            DragModel::Snider2001 => self.drag_pass(Snider2001Law {
+            DragModel::Snider2001 => self.drag_and_map_with(Snider2001Law {
                 fluid_density: fluid.density,
                 fluid_viscosity: fluid.viscosity,
             }),
-            DragModel::HinderedStokes => self.drag_pass(HinderedStokesLaw {
+            DragModel::HinderedStokes => self.drag_and_map_with(HinderedStokesLaw {
                 fluid_viscosity: fluid.viscosity,
             }),
-            DragModel::Constant { coefficient } => self.drag_pass(ConstantLaw { coefficient }),
+            DragModel::Constant { coefficient } => {
+                self.drag_and_map_with(ConstantLaw { coefficient })
+            }
         }
     }
 
     widest_instructions! {
-        fn drag_pass<L: DragLaw>(&mut self, law: L) [drag_pass_avx512, drag_pass_avx2, drag_pass_portable] {
-            let n = self.parcels.len();
-            self.drag.resize(n, 0.0);
-            let interp = &self.interp;
-            let parcels = &self.parcels;
-            let species = &self.species;
-            let theta = self.theta_p.as_slice();
-            let velocity = &self.fluid_state.velocity;
-            let reads = law.reads();
-            // Only the gathers the law reads (a constant D reads none,
-            // Stokes drag no slip).
-            let needs_stencils = reads.fluid_fraction || reads.slip_speed;
-            self.drag
-                .par_chunks_mut(CHUNK)
-                .enumerate()
-                .for_each(|(c, out)| {
-                    let mut stencils = StencilBlock::default();
-                    // Blocks of DRAG_LANES parcels: gather their inputs, then
-                    // one call of the law. A short last block repeats its last
-                    // parcel, so every parcel goes through the same code.
-                    for (b, block) in out.chunks_mut(DRAG_LANES).enumerate() {
-                        let first = c * CHUNK + b * DRAG_LANES;
-                        // Filled in place: an array built by `from_fn` is moved
-                        // with a `memcpy`.
-                        let mut inputs = [DragInputs::default(); DRAG_LANES];
-                        // Each parcel's slip uf − up, whose lengths are taken
-                        // after the loop, all lanes at once (one at a time,
-                        // each square root held up its lane's store).
-                        let mut slip = [[0.0; DRAG_LANES]; 3];
-                        if needs_stencils {
-                            let at = &parcels.position[first..first + block.len()];
-                            interp.stencil_block(at, &mut stencils);
-                        }
-                        for (l, input) in inputs.iter_mut().enumerate() {
-                            let n = first + l.min(block.len() - 1);
-                            *input = DragInputs {
-                                particle_density: species[parcels.species[n] as usize].density,
-                                radius: parcels.radius[n],
-                                fluid_fraction: 1.0,
-                                slip_speed: 0.0,
-                            };
-                            if !needs_stencils {
-                                continue;
-                            }
-                            // A spare lane's stencil is the last parcel's.
-                            let st = stencils.lane(l);
-                            if reads.fluid_fraction {
-                                let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
-                                input.fluid_fraction = (1.0 - theta_p).max(MIN_FLUID_FRACTION);
-                            }
-                            if reads.slip_speed {
-                                let uf = gather_faces(interp, &st, velocity);
-                                let [x, y, z] = (uf - parcels.velocity[n]).to_array();
-                                (slip[0][l], slip[1][l], slip[2][l]) = (x, y, z);
-                            }
-                        }
-                        if reads.slip_speed {
-                            // `DVec3::length`'s sum, lane by lane.
-                            let [x, y, z] = &slip;
-                            for (l, input) in inputs.iter_mut().enumerate() {
-                                let squared = x[l] * x[l] + y[l] * y[l] + z[l] * z[l];
-                                input.slip_speed = squared.sqrt();
-                            }
-                        }
-                        let d = law.coefficients(&inputs);
-                        block.copy_from_slice(&d[..block.len()]);
-                    }
-                });
-        }
-    }
-
-    widest_instructions! {
-        /// Step 2: the face-node sums of Eqs. (47)–(48) (see docs/interfaces.md).
+        /// Steps 1 and 2 with drag law `law`: a block of parcels at a time,
+        /// their stencils, their D (Eqs. 29–31, from θp and the old fluid
+        /// velocity), then each parcel's share of the face-node sums of
+        /// Eqs. (47)–(48) (see docs/interfaces.md).
         ///
         /// The four hat sums (B, G, Σ, P) and the three flux sums of a node are
         /// accumulated interleaved, one cache line per node, then copied into the
         /// fluid's fields; the order of the additions, and so every bit of the
-        /// sums, is that of seven separate scatters.
-        fn map_coupling(&mut self) [map_coupling_avx512, map_coupling_avx2, map_coupling_portable] {
+        /// sums, is that of seven separate scatters. D is each parcel's own
+        /// (the law's lanes do not mix), so its bits do not depend on how the
+        /// parcels fall into blocks.
+        fn drag_and_map_with<L: DragLaw>(&mut self, law: L) [drag_and_map_avx512, drag_and_map_avx2, drag_and_map_portable] {
             let dt = self.dt;
             let g = self.gravity.to_array();
             let interp = &self.interp;
             let weights = &self.flux_weights;
             let parcels = &self.parcels;
             let species = &self.species;
-            let drag = &self.drag;
+            let theta = self.theta_p.as_slice();
+            let velocity = &self.fluid_state.velocity;
+            let reads = law.reads();
+            self.drag.resize(parcels.len(), 0.0);
             self.coupling.clear();
             let ([hx, hy, hz], [fx, fy, fz]) = self.coupling.rows_mut();
             let set = |a: Axis| OperatorSet::Face(a);
@@ -835,55 +772,65 @@ impl Simulation {
                 Target::interleaved(fy, interp, set(Axis::Y), FLUX_SUMS),
                 Target::interleaved(fz, interp, set(Axis::Z), FLUX_SUMS),
             ];
-            ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
-                interp.for_each_stencil(&parcels.position, range, |n, st| {
-                    let rho = species[parcels.species[n] as usize].density;
-                    let volume = parcels.parcel_volume(n); // n V
-                    let d = drag[n];
-                    let ddt = (d * dt).min(1e300);
-                    let w_old = 1.0 / (1.0 + ddt);
-                    let u = parcels.velocity[n].to_array();
-                    let mass = rho * volume;
-                    // What all three axes scatter, worked out once: the
-                    // scatters write through raw pointers, so the compiler
-                    // does not reuse a value across them, and took this
-                    // parcel's division by ρ three times (the same
-                    // expressions, so the same bits).
-                    let mass_d = mass * d;
-                    let drag_sum = mass_d * w_old;
-                    let inertia_sum = volume * w_old;
-                    let drag_flux = volume * ddt * w_old;
-                    let pressure_flux = volume * dt * w_old / rho;
-                    // Written out per axis rather than as a loop over the axes,
-                    // so that each axis's strides and stencil parts are
-                    // constants of its copy (as a loop the axis stayed a
-                    // run-time index).
-                    macro_rules! axis {
-                        ($axis:expr) => {{
-                            let axis: Axis = $axis;
-                            let a = axis.index();
-                            let explicit = (u[a] + dt * g[a]) * w_old;
-                            sink.scatter_many(
-                                a,
-                                interp,
-                                OperatorSet::Face(axis),
-                                st,
-                                [drag_sum, inertia_sum, mass_d * explicit, volume],
-                            );
-                            sink.scatter_flux_many(
-                                3 + a,
-                                interp,
-                                axis,
-                                st,
-                                weights,
-                                [drag_flux, pressure_flux, volume * explicit],
-                            );
-                        }};
+            let slots = self.drag.as_mut_slice();
+            ColouredScatter::run_with_slots(&self.layer_offsets, targets, slots, |_, range, drag, sink| {
+                let mut stencils = StencilBlock::default();
+                for (b, drag) in drag.chunks_mut(STENCIL_LANES).enumerate() {
+                    let first = range.start + b * STENCIL_LANES;
+                    let len = drag.len();
+                    interp.stencil_block(&parcels.position[first..first + len], &mut stencils);
+                    let d = drag_block(&law, reads, interp, &stencils, parcels, first, len, species, theta, velocity);
+                    drag.copy_from_slice(&d[..len]);
+                    for (l, &d) in d[..len].iter().enumerate() {
+                        let n = first + l;
+                        let st = &stencils.lane(l);
+                        let rho = species[parcels.species[n] as usize].density;
+                        let volume = parcels.parcel_volume(n); // n V
+                        let ddt = (d * dt).min(1e300);
+                        let w_old = 1.0 / (1.0 + ddt);
+                        let u = parcels.velocity[n].to_array();
+                        let mass = rho * volume;
+                        // What all three axes scatter, worked out once: the
+                        // scatters write through raw pointers, so the compiler
+                        // does not reuse a value across them, and took this
+                        // parcel's division by ρ three times (the same
+                        // expressions, so the same bits).
+                        let mass_d = mass * d;
+                        let drag_sum = mass_d * w_old;
+                        let inertia_sum = volume * w_old;
+                        let drag_flux = volume * ddt * w_old;
+                        let pressure_flux = volume * dt * w_old / rho;
+                        // Written out per axis rather than as a loop over the axes,
+                        // so that each axis's strides and stencil parts are
+                        // constants of its copy (as a loop the axis stayed a
+                        // run-time index).
+                        macro_rules! axis {
+                            ($axis:expr) => {{
+                                let axis: Axis = $axis;
+                                let a = axis.index();
+                                let explicit = (u[a] + dt * g[a]) * w_old;
+                                sink.scatter_many(
+                                    a,
+                                    interp,
+                                    OperatorSet::Face(axis),
+                                    st,
+                                    [drag_sum, inertia_sum, mass_d * explicit, volume],
+                                );
+                                sink.scatter_flux_many(
+                                    3 + a,
+                                    interp,
+                                    axis,
+                                    st,
+                                    weights,
+                                    [drag_flux, pressure_flux, volume * explicit],
+                                );
+                            }};
+                        }
+                        axis!(Axis::X);
+                        axis!(Axis::Y);
+                        axis!(Axis::Z);
                     }
-                    axis!(Axis::X);
-                    axis!(Axis::Y);
-                    axis!(Axis::Z);
-                });
+                }
             });
         }
     }
@@ -913,7 +860,7 @@ impl Simulation {
                 interp.for_each_stencil(&parcels.position, range, |n, st| {
                     let mass = parcels.parcel_mass(n, species);
                     let u = parcels.velocity[n].to_array();
-                    // Per axis, as in `map_coupling`: constant axes.
+                    // Per axis, as in `drag_and_map_with`: constant axes.
                     macro_rules! axis {
                         ($axis:expr) => {{
                             let axis: Axis = $axis;
@@ -1116,7 +1063,7 @@ impl Simulation {
                         let first = c * CHUNK + b * DRAG_LANES;
                         let len = pos.len();
                         let lane = |l: usize| l.min(len - 1);
-                        // Filled in place (see `drag_pass`).
+                        // Filled in place (see `drag_block`).
                         let mut gathered = [Gathered::default(); DRAG_LANES];
                         let mut start = [DVec3::ZERO; DRAG_LANES];
                         let mut parcel = [ParcelProperties {
@@ -1304,11 +1251,9 @@ impl Simulation {
             clock = now;
         };
         self.theta_before.copy_from_slice(self.theta_p.as_slice());
-        self.compute_drag();
-        lap(&mut stages.drag);
-        self.map_coupling();
+        self.drag_and_map();
         self.map_mean_velocity();
-        lap(&mut stages.map_coupling);
+        lap(&mut stages.drag_and_map);
         let report = self
             .fluid
             .step_packed(
@@ -1573,6 +1518,62 @@ pub fn gather_faces(
 const HAT_SUMS: usize = PackedCoupling::HAT;
 /// Flux sums per face node: drag, pressure and explicit responses.
 const FLUX_SUMS: usize = PackedCoupling::FLUX;
+
+/// D (1/s) of the 1 to [`DRAG_LANES`] parcels `first..first + len`, whose
+/// stencils are in `stencils`: each parcel's inputs gathered (only those
+/// the law reads: a constant D reads none, Stokes drag no slip), then one
+/// call of the law. A short block repeats its last parcel, so every parcel
+/// goes through the same code; the spare lanes' values are to be dropped.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn drag_block<L: DragLaw>(
+    law: &L,
+    reads: DragReads,
+    interp: &Interpolator,
+    stencils: &StencilBlock,
+    parcels: &Parcels,
+    first: usize,
+    len: usize,
+    species: &[Species],
+    theta: &[f64],
+    velocity: &FaceFields,
+) -> [f64; DRAG_LANES] {
+    // Filled in place: an array built by `from_fn` is moved with a `memcpy`.
+    let mut inputs = [DragInputs::default(); DRAG_LANES];
+    // Each parcel's slip uf − up, whose lengths are taken after the loop,
+    // all lanes at once (one at a time, each square root held up its
+    // lane's store).
+    let mut slip = [[0.0; DRAG_LANES]; 3];
+    for (l, input) in inputs.iter_mut().enumerate() {
+        let n = first + l.min(len - 1);
+        *input = DragInputs {
+            particle_density: species[parcels.species[n] as usize].density,
+            radius: parcels.radius[n],
+            fluid_fraction: 1.0,
+            slip_speed: 0.0,
+        };
+        // A spare lane's stencil is the last parcel's.
+        let st = stencils.lane(l);
+        if reads.fluid_fraction {
+            let theta_p = gather(interp, OperatorSet::Cell, &st, theta);
+            input.fluid_fraction = (1.0 - theta_p).max(MIN_FLUID_FRACTION);
+        }
+        if reads.slip_speed {
+            let uf = gather_faces(interp, &st, velocity);
+            let [x, y, z] = (uf - parcels.velocity[n]).to_array();
+            (slip[0][l], slip[1][l], slip[2][l]) = (x, y, z);
+        }
+    }
+    if reads.slip_speed {
+        // `DVec3::length`'s sum, lane by lane.
+        let [x, y, z] = &slip;
+        for (l, input) in inputs.iter_mut().enumerate() {
+            let squared = x[l] * x[l] + y[l] * y[l] + z[l] * z[l];
+            input.slip_speed = squared.sqrt();
+        }
+    }
+    law.coefficients(&inputs)
+}
 
 #[cfg(test)]
 mod tests {

@@ -72,6 +72,25 @@ struct RawTarget {
 unsafe impl Send for RawTarget {}
 unsafe impl Sync for RawTarget {}
 
+/// The parcel slots of [`ColouredScatter::run_with_slots`], shared by the
+/// layers of a colour.
+struct RawSlots<T>(*mut T);
+
+impl<T> RawSlots<T> {
+    /// The slot at `index` (a method, so that closures capture the whole
+    /// wrapper and with it its `Sync`).
+    #[inline(always)]
+    fn at(&self, index: usize) -> *mut T {
+        // SAFETY: callers pass an index inside the slots' slice.
+        unsafe { self.0.add(index) }
+    }
+}
+
+// SAFETY: each layer is handed only its own parcels' slots, and the layers'
+// parcel ranges do not overlap (see `run_with_slots`).
+unsafe impl<T: Send> Send for RawSlots<T> {}
+unsafe impl<T: Send> Sync for RawSlots<T> {}
+
 /// Writes of the parcels of one cell layer `k`: allowed only to node layers
 /// `k − 1 ..= k + 1` of each target.
 pub struct LayerSink<'a, const N: usize> {
@@ -246,6 +265,57 @@ impl ColouredScatter {
     where
         F: Fn(usize, Range<usize>, &mut LayerSink<'_, N>) + Sync,
     {
+        Self::in_colours(layer_offsets, targets, |k, sink| {
+            per_layer(k, layer_offsets[k]..layer_offsets[k + 1], sink)
+        });
+    }
+
+    /// [`ColouredScatter::run`] that also hands layer `k` the slots
+    /// `per_parcel[layer_offsets[k]..layer_offsets[k + 1]]` of its own
+    /// parcels to write (a value worked out on the way, such as each
+    /// parcel's drag coefficient): `per_layer(k, range, slots, sink)`, with
+    /// `slots[i]` the slot of parcel `range.start + i`.
+    ///
+    /// # Panics
+    /// If the offsets decrease or reach past the end of `per_parcel`.
+    pub fn run_with_slots<const N: usize, T, F>(
+        layer_offsets: &[usize],
+        targets: [Target<'_>; N],
+        per_parcel: &mut [T],
+        per_layer: F,
+    ) where
+        T: Send,
+        F: Fn(usize, Range<usize>, &mut [T], &mut LayerSink<'_, N>) + Sync,
+    {
+        assert!(
+            layer_offsets.windows(2).all(|w| w[0] <= w[1])
+                && layer_offsets
+                    .last()
+                    .is_none_or(|&end| end <= per_parcel.len()),
+            "layer offsets must not decrease nor pass the end of the parcel slots"
+        );
+        let slots = RawSlots(per_parcel.as_mut_ptr());
+        Self::in_colours(layer_offsets, targets, |k, sink| {
+            let range = layer_offsets[k]..layer_offsets[k + 1];
+            // SAFETY: the range lies inside `per_parcel` (checked above), the
+            // ranges of different layers do not overlap (the offsets do not
+            // decrease), and each layer runs once, so no two calls hold the
+            // same slot; `per_parcel` stays borrowed for the whole run.
+            let mine =
+                unsafe { std::slice::from_raw_parts_mut(slots.at(range.start), range.len()) };
+            per_layer(k, range, mine, sink)
+        });
+    }
+
+    /// Call `per_layer(k, sink)` for every z-layer `k`, three colours in
+    /// turn, the layers of a colour in parallel.
+    fn in_colours<const N: usize, F>(
+        layer_offsets: &[usize],
+        targets: [Target<'_>; N],
+        per_layer: F,
+    ) where
+        F: Fn(usize, &mut LayerSink<'_, N>) + Sync,
+    {
         let layers = layer_offsets.len().saturating_sub(1);
         let raw = targets.map(|t| RawTarget {
             ptr: t.values.as_mut_ptr(),
@@ -263,7 +333,7 @@ impl ColouredScatter {
                 window,
                 _borrow: PhantomData,
             };
-            per_layer(k, layer_offsets[k]..layer_offsets[k + 1], &mut sink);
+            per_layer(k, &mut sink);
         };
         for colour in 0..3 {
             let count = (layers + 2 - colour) / 3;

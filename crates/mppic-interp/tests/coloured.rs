@@ -166,3 +166,78 @@ fn interleaved_scatter_matches_separate_targets() {
         assert_eq!(flux[n].to_bits(), fl[n].to_bits());
     }
 }
+
+/// Each layer writes, into its own slots, the parcel's index and its layer,
+/// while scattering: every slot is written once, by the layer its parcel is
+/// in, on any thread count, and the scatter is the same bits as `run`'s.
+#[test]
+fn each_layer_gets_the_slots_of_its_own_parcels() {
+    let grid = Grid::new([6, 5, 9], [0.1, 0.2, 0.1], [0.0; 3]).unwrap();
+    let interp = Interpolator::new(&grid);
+    let (pos, offsets) = sorted_parcels(&grid, &interp, 5000, 17);
+    let (plain, _) = run(1, &interp, &pos, &offsets);
+    for threads in [1, 2, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut slots = vec![(usize::MAX, usize::MAX); pos.len()];
+        let mut cell = vec![0.0; grid.cell_count()];
+        pool.install(|| {
+            let targets = [Target::new(&mut cell, &interp, OperatorSet::Cell)];
+            ColouredScatter::run_with_slots(
+                &offsets,
+                targets,
+                &mut slots,
+                |k, range, mine, sink| {
+                    assert_eq!(mine.len(), range.len());
+                    for (slot, n) in mine.iter_mut().zip(range) {
+                        assert_eq!(*slot, (usize::MAX, usize::MAX), "a slot written twice");
+                        *slot = (n, k);
+                        let st = interp.stencil(pos[n]);
+                        sink.scatter(0, &interp, OperatorSet::Cell, &st, 0.1 + n as f64 * 1e-3);
+                    }
+                },
+            );
+        });
+        for (n, &(written, layer)) in slots.iter().enumerate() {
+            assert_eq!(written, n, "slot {n} written by parcel {written}");
+            assert_eq!(layer, interp.stencil(pos[n]).cell[2] as usize);
+        }
+        assert!(cell
+            .iter()
+            .zip(&plain)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+}
+
+#[test]
+#[should_panic(expected = "layer offsets must not decrease")]
+fn slots_past_the_parcels_are_refused() {
+    let grid = Grid::new([2, 2, 3], [1.0; 3], [0.0; 3]).unwrap();
+    let interp = Interpolator::new(&grid);
+    let mut cell = vec![0.0; grid.cell_count()];
+    // Four layer ends for three parcel slots.
+    let mut slots = [0.0; 3];
+    ColouredScatter::run_with_slots(
+        &[0, 1, 2, 4],
+        [Target::new(&mut cell, &interp, OperatorSet::Cell)],
+        &mut slots,
+        |_, _, _, _| {},
+    );
+}
+
+#[test]
+#[should_panic(expected = "layer offsets must not decrease")]
+fn decreasing_offsets_are_refused() {
+    let grid = Grid::new([2, 2, 3], [1.0; 3], [0.0; 3]).unwrap();
+    let interp = Interpolator::new(&grid);
+    let mut cell = vec![0.0; grid.cell_count()];
+    let mut slots = [0.0; 4];
+    ColouredScatter::run_with_slots(
+        &[0, 3, 2, 4],
+        [Target::new(&mut cell, &interp, OperatorSet::Cell)],
+        &mut slots,
+        |_, _, _, _| {},
+    );
+}

@@ -109,16 +109,35 @@ pub fn run(want: &dyn Fn(&str) -> bool) {
             &format!("log10 {}", error_name(name)),
             (x0, x1),
             (y0, y1),
-            &[plots::Curve {
-                label: "mppic".into(),
-                points: xy,
-                line: true,
-                colour: 0,
-            }],
+            &[
+                plots::Curve {
+                    label: "mppic".into(),
+                    points: xy.clone(),
+                    line: true,
+                    colour: 0,
+                },
+                // Each resolution's run as a marker, so the three points
+                // read apart from the lines between them.
+                plots::Curve {
+                    label: format!("one run each: {}", resolutions(&points)),
+                    points: xy,
+                    line: false,
+                    colour: 0,
+                },
+            ],
         );
         summary.push_str(&csv);
     }
     println!("\n{summary}");
+}
+
+/// The runs' cell counts, coarsest first ("26 × 5 × 5, 38 × 5 × 5, …").
+fn resolutions(points: &[Point]) -> String {
+    let cells: Vec<String> = points
+        .iter()
+        .map(|p| format!("{} × {} × {}", p.cells[0], p.cells[1], p.cells[2]))
+        .collect();
+    cells.join(", ")
 }
 
 /// A padded range around `values`.

@@ -78,11 +78,11 @@ struct RawSlots<T>(*mut T);
 
 impl<T> RawSlots<T> {
     /// The slot at `index` (a method, so that closures capture the whole
-    /// wrapper and with it its `Sync`).
+    /// wrapper and with it its `Sync`). Only a pointer: computing it is
+    /// safe for any index, using it is the caller's to justify.
     #[inline(always)]
     fn at(&self, index: usize) -> *mut T {
-        // SAFETY: callers pass an index inside the slots' slice.
-        unsafe { self.0.add(index) }
+        self.0.wrapping_add(index)
     }
 }
 

@@ -211,16 +211,15 @@ fn each_layer_gets_the_slots_of_its_own_parcels() {
     }
 }
 
-#[test]
-#[should_panic(expected = "layer offsets must not decrease")]
-fn slots_past_the_parcels_are_refused() {
+/// `run_with_slots` on a 2 × 2 × 3 grid with `offsets` and `slots` parcel
+/// slots, doing nothing per layer.
+fn with_slots(offsets: &[usize], slots: usize) {
     let grid = Grid::new([2, 2, 3], [1.0; 3], [0.0; 3]).unwrap();
     let interp = Interpolator::new(&grid);
     let mut cell = vec![0.0; grid.cell_count()];
-    // Four layer ends for three parcel slots.
-    let mut slots = [0.0; 3];
+    let mut slots = vec![0.0; slots];
     ColouredScatter::run_with_slots(
-        &[0, 1, 2, 4],
+        offsets,
         [Target::new(&mut cell, &interp, OperatorSet::Cell)],
         &mut slots,
         |_, _, _, _| {},
@@ -228,16 +227,20 @@ fn slots_past_the_parcels_are_refused() {
 }
 
 #[test]
+fn offsets_that_fit_the_slots_are_taken() {
+    with_slots(&[0, 1, 2, 4], 4);
+    with_slots(&[0, 0, 0, 0], 0);
+}
+
+#[test]
+#[should_panic(expected = "layer offsets must not decrease")]
+fn slots_past_the_parcels_are_refused() {
+    // Four layer ends for three parcel slots.
+    with_slots(&[0, 1, 2, 4], 3);
+}
+
+#[test]
 #[should_panic(expected = "layer offsets must not decrease")]
 fn decreasing_offsets_are_refused() {
-    let grid = Grid::new([2, 2, 3], [1.0; 3], [0.0; 3]).unwrap();
-    let interp = Interpolator::new(&grid);
-    let mut cell = vec![0.0; grid.cell_count()];
-    let mut slots = [0.0; 4];
-    ColouredScatter::run_with_slots(
-        &[0, 3, 2, 4],
-        [Target::new(&mut cell, &interp, OperatorSet::Cell)],
-        &mut slots,
-        |_, _, _, _| {},
-    );
+    with_slots(&[0, 3, 2, 4], 4);
 }

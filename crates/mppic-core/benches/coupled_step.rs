@@ -15,10 +15,7 @@ fn shipped(name: &str) -> CaseFile {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../cases")
         .join(name);
-    let (case, text) = CaseFile::read(&path).unwrap_or_else(|e| panic!("{e}"));
-    case.validate(&text, &path)
-        .unwrap_or_else(|e| panic!("{e}"));
-    case
+    CaseFile::load(&path).unwrap_or_else(|e| panic!("{e}")).0
 }
 
 fn coupled_step(c: &mut Criterion) {

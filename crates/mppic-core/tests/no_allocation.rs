@@ -40,15 +40,12 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// A shipped case, read as `mppic run` reads it.
+/// A shipped case, read and validated as `mppic run` reads it.
 fn shipped(name: &str) -> CaseFile {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../cases")
         .join(name);
-    let (case, text) = CaseFile::read(&path).unwrap_or_else(|e| panic!("{e}"));
-    case.validate(&text, &path)
-        .unwrap_or_else(|e| panic!("{e}"));
-    case
+    CaseFile::load(&path).unwrap_or_else(|e| panic!("{e}")).0
 }
 
 /// Allocations made by `steps` steps of `case` on `threads` threads, after

@@ -103,9 +103,9 @@ fn closed_boxes_step_without_allocating() {
 /// The bubbling bed, coarsened: a gas inlet and outlet, force chains and
 /// friction. Some of its buffers grow in its first steps (a probe saw two
 /// reallocations, at steps 28 and 54) and then keep their size. A case
-/// with an inlet of parcels (D) grows its parcel arrays as they fill, by
-/// doubling (48 allocations in D's first 200 steps): amortized, and not
-/// asserted here.
+/// with an inlet of parcels (D) grows its buffers as the parcel count
+/// grows (48 allocations in 200 steps after 20, in bursts): not asserted
+/// here.
 fn the_bed_steps_without_allocating_once_grown() {
     let mut bed = shipped("fluidized-bed.ron");
     bed.domain.cells = [6, 6, 20];

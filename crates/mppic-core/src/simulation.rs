@@ -48,7 +48,7 @@ use mppic_particles::placement::{place, BoxRegion, Placement as PlacementSpec, P
 use mppic_particles::relief::{OverpackRelief, ReliefField};
 use mppic_particles::stress::{fill_stress, stress_gradient, CellStatistics};
 use mppic_particles::update::{
-    drag_velocity, split_block, update_block, ContactReaction, Gathered, MeanVelocity,
+    drag_velocity, split_block, update_block, BlockLanes, ContactReaction, Gathered, MeanVelocity,
     ParcelProperties, StepConstants, StressStage,
 };
 use mppic_particles::walls::{move_block, MoveOutcome, WallReflection};
@@ -999,7 +999,7 @@ impl Simulation {
         /// Step 5: the split velocity update, the move, walls and openings;
         /// returns the forces the parcels felt, summed per chunk of parcels and
         /// then in chunk order (the same bits for any thread count).
-        fn update_parcels(&mut self) -> ParticleForces [update_parcels_avx512, update_parcels_avx2, update_parcels_portable] {
+        fn update_parcels(&mut self) -> ParticleForces [update_parcels_avx512, update_parcels_avx2, update_parcels_portable; INSTRUCTIONS] {
             let n = self.parcels.len();
             // Every parcel's outcome is written below: only new slots need one.
             self.outcome.resize(n, MoveOutcome::Inside);
@@ -1032,6 +1032,10 @@ impl Simulation {
                 gravity: self.gravity,
             };
             let dt = self.dt;
+            // The split update's lanes, for this copy's instructions.
+            // SAFETY: a copy runs only where the CPU has its instructions
+            // (`widest_instructions!`).
+            let lanes = unsafe { BlockLanes::for_code_unchecked(INSTRUCTIONS) };
             let Parcels {
                 position,
                 velocity,
@@ -1059,128 +1063,142 @@ impl Simulation {
                         .chunks_mut(DRAG_LANES)
                         .zip(vel.chunks_mut(DRAG_LANES))
                         .zip(out.chunks_mut(DRAG_LANES));
-                    for (b, ((pos, vel), out)) in blocks.enumerate() {
-                        let first = c * CHUNK + b * DRAG_LANES;
-                        let len = pos.len();
-                        let lane = |l: usize| l.min(len - 1);
-                        // Filled in place (see `drag_block`).
-                        let mut gathered = [Gathered::default(); DRAG_LANES];
-                        let mut start = [DVec3::ZERO; DRAG_LANES];
-                        let mut parcel = [ParcelProperties {
-                            density: 0.0,
-                            radius: 0.0,
-                        }; DRAG_LANES];
-                        let mut d = [0.0; DRAG_LANES];
-                        // Each parcel's cell, from its stencil (the same cell as
-                        // `cell_index_of`, `tests/cell_agreement.rs`).
-                        let mut cells = [0usize; DRAG_LANES];
-                        interp.stencil_block(pos, &mut stencils);
-                        for (l, g) in gathered.iter_mut().enumerate() {
-                            let (i, n) = (lane(l), first + lane(l));
-                            parcel[l] = ParcelProperties {
-                                density: species[kind[n] as usize].density,
-                                radius: radius[n],
-                            };
-                            d[l] = drag[n];
-                            let st = stencils.lane(i);
-                            let [ci, cj, ck] = st.cell.map(|c| c as usize);
-                            cells[l] = grid.cell_index(ci, cj, ck);
-                            match predicted {
-                                Some(tilde) => start[l] = tilde[n],
-                                None => {
-                                    let [fluid_velocity, pressure_gradient] = gather_faces_many(
-                                        interp,
-                                        &st,
-                                        [&fluid.velocity, &fluid.pressure_gradient],
-                                    );
-                                    g.fluid_velocity = fluid_velocity;
-                                    g.pressure_gradient = pressure_gradient;
-                                    start[l] = vel[i];
-                                }
-                            }
-                            if let Some(s) = stress {
-                                g.stress_gradient = gather_faces(interp, &st, &s.gradient);
-                                g.volume_fraction = gather(interp, OperatorSet::Cell, &st, theta);
-                                if let Some(mean) = &s.mean {
-                                    g.mean_velocity = gather_faces(interp, &st, &mean.velocity);
-                                }
-                                if let Some(load) = &s.contact_load {
-                                    g.contact_load = load.at(cells[l]);
-                                }
-                            }
-                        }
-                        let stage = stress.map(|s| &s.stage);
-                        let split = match predicted {
-                            Some(_) => split_block(&start, &parcel, &d, &gathered, &step, stage),
-                            None => update_block(&start, &parcel, &d, &gathered, &step, stage),
-                        };
-                        let mut x = [DVec3::ZERO; DRAG_LANES];
-                        x[..len].copy_from_slice(pos);
-                        let mut v = [DVec3::ZERO; DRAG_LANES];
-                        for (v, split) in v.iter_mut().zip(&split) {
-                            *v = split.velocity;
-                        }
-                        let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
-                        move_block(
-                            grid,
-                            boundary,
-                            walls,
-                            &mut x[..len],
-                            &mut v[..len],
-                            &mut outcome[..len],
-                            dt,
-                        );
-                        for k in 0..len {
-                            let n = first + k;
-                            let split = &split[k];
-                            let u = split.velocity;
-                            let mass = parcel[k].density * count[n] * particle_volume(radius[n]);
-                            impulse.fluid += mass * (split.drag_velocity - vel[k] - dt * step.gravity);
-                            // Friction is the push of the boundary the bed rests on.
-                            impulse.stress += mass * (u - split.drag_velocity - split.friction);
-                            impulse.walls += mass * split.friction;
-                            if matches!(outcome[k], MoveOutcome::Left { .. }) {
-                                book.left += 1;
-                            } else {
-                                impulse.walls += mass * (v[k] - u);
-                            }
-                            if react && split.contact != DVec3::ZERO {
-                                // The reaction goes one cell toward rising τ (the
-                                // dense side); past the box the boundary takes it.
-                                let home_cell = cells[k];
-                                let home = grid.cell_ijk(home_cell);
-                                let grad = gathered[k].stress_gradient.to_array();
-                                for (a, (&j, &g)) in
-                                    split.contact.to_array().iter().zip(&grad).enumerate()
-                                {
-                                    if j == 0.0 {
-                                        continue;
-                                    }
-                                    let target = grid.neighbour(home, Axis::ALL[a], g > 0.0);
-                                    if target.is_none() {
-                                        impulse.walls[a] += mass * j;
-                                        impulse.stress[a] -= mass * j;
-                                        if !mark_boundary {
-                                            continue;
+                    // The block loop written out once per path (ũp from the
+                    // predictor or from Eq. 38 here), so that each loop holds only
+                    // its own path's code: with both in one loop, the AVX2 lanes of
+                    // the stress split made the other path slower (problem B's
+                    // update pass 28.3–28.9 → 30.6–31.3 ms per step, session 27).
+                    macro_rules! block_loop {
+                        ($predicted:expr) => {{
+                            let predicted: Option<&[DVec3]> = $predicted;
+                            for (b, ((pos, vel), out)) in blocks.enumerate() {
+                                let first = c * CHUNK + b * DRAG_LANES;
+                                let len = pos.len();
+                                let lane = |l: usize| l.min(len - 1);
+                                // Filled in place (see `drag_block`).
+                                let mut gathered = [Gathered::default(); DRAG_LANES];
+                                let mut start = [DVec3::ZERO; DRAG_LANES];
+                                let mut parcel = [ParcelProperties {
+                                    density: 0.0,
+                                    radius: 0.0,
+                                }; DRAG_LANES];
+                                let mut d = [0.0; DRAG_LANES];
+                                // Each parcel's cell, from its stencil (the same cell as
+                                // `cell_index_of`, `tests/cell_agreement.rs`).
+                                let mut cells = [0usize; DRAG_LANES];
+                                interp.stencil_block(pos, &mut stencils);
+                                for (l, g) in gathered.iter_mut().enumerate() {
+                                    let (i, n) = (lane(l), first + lane(l));
+                                    parcel[l] = ParcelProperties {
+                                        density: species[kind[n] as usize].density,
+                                        radius: radius[n],
+                                    };
+                                    d[l] = drag[n];
+                                    let st = stencils.lane(i);
+                                    let [ci, cj, ck] = st.cell.map(|c| c as usize);
+                                    cells[l] = grid.cell_index(ci, cj, ck);
+                                    match predicted {
+                                        Some(tilde) => start[l] = tilde[n],
+                                        None => {
+                                            let [fluid_velocity, pressure_gradient] = gather_faces_many(
+                                                interp,
+                                                &st,
+                                                [&fluid.velocity, &fluid.pressure_gradient],
+                                            );
+                                            g.fluid_velocity = fluid_velocity;
+                                            g.pressure_gradient = pressure_gradient;
+                                            start[l] = vel[i];
                                         }
                                     }
-                                    book.reactions.push(Reaction {
-                                        // Past the box it only marks the cell as
-                                        // pressing on the boundary.
-                                        cell: target.map_or(PAST_THE_BOX, |c| c as u32),
-                                        home: home_cell as u32,
-                                        axis: a as u8,
-                                        upper: g > 0.0,
-                                        impulse: if target.is_some() { -mass * j } else { 0.0 },
-                                        donor_mass: mass,
-                                        donor_velocity: split.drag_velocity[a],
-                                    });
+                                    if let Some(s) = stress {
+                                        g.stress_gradient = gather_faces(interp, &st, &s.gradient);
+                                        g.volume_fraction = gather(interp, OperatorSet::Cell, &st, theta);
+                                        if let Some(mean) = &s.mean {
+                                            g.mean_velocity = gather_faces(interp, &st, &mean.velocity);
+                                        }
+                                        if let Some(load) = &s.contact_load {
+                                            g.contact_load = load.at(cells[l]);
+                                        }
+                                    }
+                                }
+                                let stage = stress.map(|s| &s.stage);
+                                let split = match predicted {
+                                    Some(_) => split_block(lanes, &start, &parcel, &d, &gathered, &step, stage),
+                                    None => update_block(lanes, &start, &parcel, &d, &gathered, &step, stage),
+                                };
+                                let mut x = [DVec3::ZERO; DRAG_LANES];
+                                x[..len].copy_from_slice(pos);
+                                let mut v = [DVec3::ZERO; DRAG_LANES];
+                                for (v, split) in v.iter_mut().zip(&split) {
+                                    *v = split.velocity;
+                                }
+                                let mut outcome = [MoveOutcome::Inside; DRAG_LANES];
+                                move_block(
+                                    grid,
+                                    boundary,
+                                    walls,
+                                    &mut x[..len],
+                                    &mut v[..len],
+                                    &mut outcome[..len],
+                                    dt,
+                                );
+                                for k in 0..len {
+                                    let n = first + k;
+                                    let split = &split[k];
+                                    let u = split.velocity;
+                                    let mass = parcel[k].density * count[n] * particle_volume(radius[n]);
+                                    impulse.fluid += mass * (split.drag_velocity - vel[k] - dt * step.gravity);
+                                    // Friction is the push of the boundary the bed rests on.
+                                    impulse.stress += mass * (u - split.drag_velocity - split.friction);
+                                    impulse.walls += mass * split.friction;
+                                    if matches!(outcome[k], MoveOutcome::Left { .. }) {
+                                        book.left += 1;
+                                    } else {
+                                        impulse.walls += mass * (v[k] - u);
+                                    }
+                                    if react && split.contact != DVec3::ZERO {
+                                        // The reaction goes one cell toward rising τ (the
+                                        // dense side); past the box the boundary takes it.
+                                        let home_cell = cells[k];
+                                        let home = grid.cell_ijk(home_cell);
+                                        let grad = gathered[k].stress_gradient.to_array();
+                                        for (a, (&j, &g)) in
+                                            split.contact.to_array().iter().zip(&grad).enumerate()
+                                        {
+                                            if j == 0.0 {
+                                                continue;
+                                            }
+                                            let target = grid.neighbour(home, Axis::ALL[a], g > 0.0);
+                                            if target.is_none() {
+                                                impulse.walls[a] += mass * j;
+                                                impulse.stress[a] -= mass * j;
+                                                if !mark_boundary {
+                                                    continue;
+                                                }
+                                            }
+                                            book.reactions.push(Reaction {
+                                                // Past the box it only marks the cell as
+                                                // pressing on the boundary.
+                                                cell: target.map_or(PAST_THE_BOX, |c| c as u32),
+                                                home: home_cell as u32,
+                                                axis: a as u8,
+                                                upper: g > 0.0,
+                                                impulse: if target.is_some() { -mass * j } else { 0.0 },
+                                                donor_mass: mass,
+                                                donor_velocity: split.drag_velocity[a],
+                                            });
+                                        }
+                                    }
+                                    pos[k] = x[k];
+                                    vel[k] = v[k];
+                                    out[k] = outcome[k];
                                 }
                             }
-                            pos[k] = x[k];
-                            vel[k] = v[k];
-                            out[k] = outcome[k];
-                        }
+                        }};
+                    }
+                    match predicted {
+                        Some(tilde) => block_loop!(Some(tilde)),
+                        None => block_loop!(None),
                     }
                     book.impulse = impulse;
                 });

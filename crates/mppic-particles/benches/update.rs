@@ -11,9 +11,10 @@ use glam::DVec3;
 use mppic_grid::{BoundaryLayout, Grid};
 use mppic_particles::drag::{DragInputs, DragLaw, Snider2001Law, DRAG_LANES};
 use mppic_particles::parcels::cell_index_of;
+use mppic_particles::simd::LaneKind;
 use mppic_particles::update::{
-    update_block, Gathered, MeanVelocity, ParcelProperties, StepConstants, StressLimiter,
-    StressStage,
+    update_block, BlockLanes, Gathered, MeanVelocity, ParcelProperties, StepConstants,
+    StressLimiter, StressStage,
 };
 use mppic_particles::walls::{move_block, MoveOutcome, WallReflection};
 use mppic_particles::Parcels;
@@ -136,6 +137,7 @@ fn block(s: &Setup, x: &mut [DVec3], u: &mut [DVec3], radius: &[f64]) {
     }
     let drag = s.law.coefficients(&inputs);
     let split = update_block(
+        BlockLanes::for_code(LaneKind::Portable),
         &velocity,
         &parcels,
         &drag,
@@ -278,6 +280,7 @@ fn bench(c: &mut Criterion) {
                         radius: parcels.radius[i(l)],
                     });
                 let split = update_block(
+                    BlockLanes::for_code(LaneKind::Portable),
                     &velocity,
                     &props,
                     &[10.0; DRAG_LANES],

@@ -229,7 +229,11 @@ pub fn lane_kind() -> LaneKind {
 /// }
 /// ```
 ///
-/// The three names in brackets are the copies' (private) names. Closures
+/// The three names in brackets are the copies' (private) names. After
+/// them, `; NAME` declares in each copy a constant `NAME: LaneKind` saying
+/// which instructions that copy is compiled for (`Avx512`, `Avx2` or
+/// `Portable`), for the calls whose lanes follow the code's instructions
+/// (`update::BlockLanes`). Closures
 /// in the body are compiled for the instructions of the copy they are
 /// written in, so the per-chunk closures a stage hands to rayon, with
 /// their `#[inline(always)]` stencils, gathers and scatters, get the wide
@@ -249,7 +253,7 @@ macro_rules! widest_instructions {
         $(#[$attr:meta])*
         $vis:vis fn $name:ident $(<$($generic:ident: $bound:path),* $(,)?>)?
             (&mut $this:ident $(, $arg:ident: $ty:ty)* $(,)?) $(-> $ret:ty)?
-            [$on_avx512:ident, $on_avx2:ident, $portable:ident]
+            [$on_avx512:ident, $on_avx2:ident, $portable:ident $(; $copy:ident)?]
             $body:block
     ) => {
         $(#[$attr])*
@@ -274,17 +278,23 @@ macro_rules! widest_instructions {
         #[target_feature(
             enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl,avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,popcnt"
         )]
-        fn $on_avx512 $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)?
+        fn $on_avx512 $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)? {
+            $(const $copy: $crate::simd::LaneKind = $crate::simd::LaneKind::Avx512;)?
             $body
+        }
 
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,popcnt")]
-        fn $on_avx2 $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)?
+        fn $on_avx2 $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)? {
+            $(const $copy: $crate::simd::LaneKind = $crate::simd::LaneKind::Avx2;)?
             $body
+        }
 
         #[inline(always)]
-        fn $portable $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)?
+        fn $portable $(<$($generic: $bound),*>)? (&mut $this $(, $arg: $ty)*) $(-> $ret)? {
+            $(const $copy: $crate::simd::LaneKind = $crate::simd::LaneKind::Portable;)?
             $body
+        }
     };
 }
 

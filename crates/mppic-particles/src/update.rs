@@ -52,7 +52,7 @@ use crate::drag::DRAG_LANES;
 use crate::error::{in_range, ParticleError};
 use crate::friction::{apply_friction_of, friction_capacity_of, Friction};
 use crate::lanes::{lanes_of, Real, V3};
-use crate::simd::{Lanes, Portable};
+use crate::simd::{lane_kind, LaneKind, Lanes, Portable};
 
 /// The smallest θp used in Eq. (39)'s denominator, so that a stress gradient
 /// reaching a parcel in a nearly empty cell gives a large but finite δu_τ
@@ -379,14 +379,25 @@ fn limit_stress_velocity_of<T: Real>(
     restitution: f64,
 ) -> V3<T> {
     let gap = (reference - drag_velocity).scale(T::splat(1.0 + restitution));
+    // Component by component through a named function: the same closure
+    // given to `V3::zip3` was not inlined into AVX2 code.
+    V3::new(
+        limit_component(estimate.x, gap.x, stress_gradient.x),
+        limit_component(estimate.y, gap.y, stress_gradient.y),
+        limit_component(estimate.z, gap.z, stress_gradient.z),
+    )
+}
+
+/// One component of [`limit_stress_velocity_of`]: the estimate held
+/// between 0 and the gap, on the side the stress force points to.
+#[inline(always)]
+fn limit_component<T: Real>(estimate: T, gap: T, gradient: T) -> T {
     let zero = T::splat(0.0);
-    estimate.zip3(gap, stress_gradient, |estimate, gap, gradient| {
-        T::select(
-            gradient.le(zero),
-            estimate.min(gap).max(zero),
-            estimate.max(gap).min(zero),
-        )
-    })
+    T::select(
+        gradient.le(zero),
+        estimate.min(gap).max(zero),
+        estimate.max(gap).min(zero),
+    )
 }
 
 /// The collision mean free path ℓ = f r̄p / θp (m), Eqs. (42)–(43), with
@@ -451,15 +462,25 @@ fn cap_mean_free_path_of<T: Real>(
     }
     let packed = volume_fraction.ge(T::splat(close_pack));
     let max_speed = path / T::splat(dt);
-    let zero = T::splat(0.0);
-    let capped = velocity.zip3(reference, stress_gradient, |u, base, gradient| {
-        T::select(
-            gradient.lt(zero),
-            u.min(base + max_speed),
-            T::select(gradient.gt(zero), u.max(base - max_speed), u),
-        )
-    });
+    // Component by component, as in `limit_stress_velocity_of`.
+    let capped = V3::new(
+        cap_component(velocity.x, reference.x, stress_gradient.x, max_speed),
+        cap_component(velocity.y, reference.y, stress_gradient.y, max_speed),
+        cap_component(velocity.z, reference.z, stress_gradient.z, max_speed),
+    );
     V3::select(packed, capped, velocity)
+}
+
+/// One component of [`cap_mean_free_path_of`]: `u` at most `max_speed`
+/// from `base` in the direction of the stress force.
+#[inline(always)]
+fn cap_component<T: Real>(u: T, base: T, gradient: T, max_speed: T) -> T {
+    let zero = T::splat(0.0);
+    T::select(
+        gradient.lt(zero),
+        u.min(base + max_speed),
+        T::select(gradient.gt(zero), u.max(base - max_speed), u),
+    )
 }
 
 /// The parcel properties the update reads.
@@ -575,12 +596,11 @@ pub fn split_from_drag_velocity(
 /// [`update_velocity_split`] for [`DRAG_LANES`] parcels at once, in SIMD
 /// lanes: each parcel's result is the same bits as its own
 /// [`update_velocity_split`] call, whatever the other lanes hold (a caller
-/// with fewer parcels repeats one). On the [`Portable`] lanes: the update's
-/// arithmetic is short beside moving a block's vectors into lanes and out,
-/// which costs more in wider registers (in problem C's update pass AVX-512
-/// took 9.4–9.8 ms per step against SSE2's 7.8–8.0, `docs/performance.md`).
+/// with fewer parcels repeats one). On the lanes `lanes` names
+/// ([`BlockLanes`]).
 #[inline(always)]
 pub fn update_block(
+    lanes: BlockLanes,
     velocity: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -588,7 +608,72 @@ pub fn update_block(
     step: &StepConstants,
     stress: Option<&StressStage>,
 ) -> [SplitVelocity; DRAG_LANES] {
+    if lanes.wide_for(stress) {
+        #[cfg(target_arch = "x86_64")]
+        return update_block_on::<crate::simd_avx2::Avx2>(
+            velocity, parcels, drag, gathered, step, stress,
+        );
+    }
     update_block_on::<Portable>(velocity, parcels, drag, gathered, step, stress)
+}
+
+/// The lanes of [`update_block`] and [`split_block`], picked once for the
+/// instructions the calling code is compiled for: AVX2's wherever that
+/// code has x86-64-v3 (AVX-512 code too), else [`Portable`]. Only
+/// [`BlockLanes::for_code`], which checks that the CPU runs what it picks,
+/// and its unchecked twin make one.
+///
+/// Whether wider lanes pay depends on how much a block computes per value
+/// it moves into lanes and out. With the stress split they do: in problem
+/// C's update pass on a Zen 3, AVX2's lanes took 8.6–8.8 ms per step
+/// against SSE2's 9.6–9.8 (session 27). Without a stress stage they do not
+/// (below), and AVX-512's lanes took 9.4–9.8 against SSE2's 7.8–8.0 on
+/// session 14's host (`docs/performance.md`). Lanes wider than the code's
+/// instructions would not be inlined into it, so code compiled for less
+/// than v3 stays on [`Portable`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BlockLanes(LaneKind);
+
+impl BlockLanes {
+    /// The lanes for code compiled for `instructions` (the copy of a
+    /// `widest_instructions!` method it sits in, [`LaneKind::Portable`]
+    /// elsewhere).
+    #[inline]
+    pub fn for_code(instructions: LaneKind) -> Self {
+        // `lane_kind` is not `Portable` only where the CPU runs x86-64-v3.
+        if lane_kind() == LaneKind::Portable {
+            return Self(LaneKind::Portable);
+        }
+        // SAFETY: the CPU runs x86-64-v3, all that the lanes need.
+        unsafe { Self::for_code_unchecked(instructions) }
+    }
+
+    /// [`BlockLanes::for_code`] without asking the CPU: where
+    /// `instructions` is a constant (a `widest_instructions!` copy's), the
+    /// choice is one too, and only the chosen lanes' code is compiled into
+    /// the caller (a run-time choice inlined both and made the update pass
+    /// of problem C slower).
+    ///
+    /// # Safety
+    /// The CPU must run `instructions` (as it does inside the copy of a
+    /// `widest_instructions!` method compiled for them).
+    #[inline(always)]
+    pub const unsafe fn for_code_unchecked(instructions: LaneKind) -> Self {
+        match instructions {
+            LaneKind::Portable => Self(LaneKind::Portable),
+            LaneKind::Avx2 | LaneKind::Avx512 => Self(LaneKind::Avx2),
+        }
+    }
+
+    /// Whether a block with this stress stage runs on AVX2's lanes: only
+    /// where there is a stress split to compute. Without one the block is
+    /// Eq. (38) alone, too short for the wider lanes to pay for the moves
+    /// (problem B's update pass 28.6–29.1 ms per step on SSE2 against
+    /// 29.3–29.8 on AVX2, session 27).
+    #[inline(always)]
+    fn wide_for(self, stress: Option<&StressStage>) -> bool {
+        self.0 == LaneKind::Avx2 && stress.is_some()
+    }
 }
 
 /// [`update_block`] on lanes `L`.
@@ -614,10 +699,11 @@ fn update_block_on<L: Lanes>(
 }
 
 /// [`split_from_drag_velocity`] for [`DRAG_LANES`] parcels at once, in SIMD
-/// lanes, each the same bits as its own call (on the [`Portable`] lanes, as
+/// lanes, each the same bits as its own call (on `lanes`, as
 /// [`update_block`]).
 #[inline(always)]
 pub fn split_block(
+    lanes: BlockLanes,
     u_tilde: &[DVec3; DRAG_LANES],
     parcels: &[ParcelProperties; DRAG_LANES],
     drag: &[f64; DRAG_LANES],
@@ -625,6 +711,12 @@ pub fn split_block(
     step: &StepConstants,
     stress: Option<&StressStage>,
 ) -> [SplitVelocity; DRAG_LANES] {
+    if lanes.wide_for(stress) {
+        #[cfg(target_arch = "x86_64")]
+        return split_block_on::<crate::simd_avx2::Avx2>(
+            u_tilde, parcels, drag, gathered, step, stress,
+        );
+    }
     split_block_on::<Portable>(u_tilde, parcels, drag, gathered, step, stress)
 }
 

@@ -6,10 +6,11 @@ use mppic_particles::drag::DRAG_LANES;
 use mppic_particles::drag::{DragInputs, DragLaw, Snider2001Law};
 use mppic_particles::friction::Friction;
 use mppic_particles::injection::{InjectionSpec, InjectionVelocity, Injector};
+use mppic_particles::simd::{lane_kind, LaneKind};
 use mppic_particles::update::{
     split_block, split_from_drag_velocity, update_block, update_velocity, update_velocity_split,
-    Gathered, MeanFreePath, MeanVelocity, ParcelProperties, SplitVelocity, StepConstants,
-    StressLimiter, StressStage,
+    BlockLanes, Gathered, MeanFreePath, MeanVelocity, ParcelProperties, SplitVelocity,
+    StepConstants, StressLimiter, StressStage,
 };
 use mppic_particles::walls::{move_block, move_parcel, move_parcels, MoveOutcome, WallReflection};
 use mppic_particles::{MassLedger, Parcels, RadiusDistribution, Species};
@@ -169,14 +170,18 @@ proptest! {
         let parcels: [ParcelProperties; DRAG_LANES] = std::array::from_fn(|l| block[l].1);
         let drag: [f64; DRAG_LANES] = std::array::from_fn(|l| block[l].2);
         let gathered: [Gathered; DRAG_LANES] = std::array::from_fn(|l| block[l].3);
-        let full = update_block(&velocity, &parcels, &drag, &gathered, &step, stress);
-        let tilde = full.map(|s| s.drag_velocity);
-        let split = split_block(&tilde, &parcels, &drag, &gathered, &step, stress);
-        for l in 0..DRAG_LANES {
-            let one = update_velocity_split(velocity[l], parcels[l], drag[l], &gathered[l], &step, stress);
-            prop_assert!(same_bits(&full[l], &one), "lane {l}: {:?} against {:?}", full[l], one);
-            let from = split_from_drag_velocity(tilde[l], parcels[l], drag[l], &gathered[l], &step, stress);
-            prop_assert!(same_bits(&split[l], &from), "lane {l}: {:?} against {:?}", split[l], from);
+        // The portable lanes and the widest this CPU gives the update.
+        for instructions in [LaneKind::Portable, lane_kind()] {
+            let lanes = BlockLanes::for_code(instructions);
+            let full = update_block(lanes, &velocity, &parcels, &drag, &gathered, &step, stress);
+            let tilde = full.map(|s| s.drag_velocity);
+            let split = split_block(lanes, &tilde, &parcels, &drag, &gathered, &step, stress);
+            for l in 0..DRAG_LANES {
+                let one = update_velocity_split(velocity[l], parcels[l], drag[l], &gathered[l], &step, stress);
+                prop_assert!(same_bits(&full[l], &one), "{lanes:?}, lane {l}: {:?} against {:?}", full[l], one);
+                let from = split_from_drag_velocity(tilde[l], parcels[l], drag[l], &gathered[l], &step, stress);
+                prop_assert!(same_bits(&split[l], &from), "{lanes:?}, lane {l}: {:?} against {:?}", split[l], from);
+            }
         }
     }
 

@@ -373,22 +373,88 @@ pub struct CellSort {
     scratch_vectors: Vec<DVec3>,
     scratch_scalars: Vec<f64>,
     scratch_species: Vec<u16>,
+    /// Per [`PERMUTE_BLOCK`] of sorted slots, whether any of its slots takes
+    /// another parcel than the one already there.
+    moved_blocks: Vec<bool>,
 }
 
-/// `into[t] = from[source[t]]` for every slot, in parallel chunks, then
-/// `from` and `into` swapped: `from` ends up sorted and `into` holds the old
-/// order (free for the next array of the same type).
-fn permute<T: Copy + Default + Send + Sync>(from: &mut Vec<T>, into: &mut Vec<T>, source: &[u32]) {
+/// Sorted slots per block of [`permute`]'s test for slots that keep their
+/// parcel.
+const PERMUTE_BLOCK: usize = 512;
+
+/// `from[t] = old from[source[t]]` for every slot, through `into` (the
+/// scratch array of the type). Where most blocks of slots take new parcels
+/// (`moved`, [`mark_moved_blocks`]), every slot is read into `into` and the
+/// two arrays are swapped (`into` then holds the old order, free for the
+/// next array of the same type). Where most keep theirs, as in a bed at
+/// rest whose parcels only jitter across cell faces, only the moved blocks
+/// are read into `into` and copied back. Either way every slot ends with
+/// the same value.
+fn permute<T: Copy + Default + Send + Sync>(
+    from: &mut Vec<T>,
+    into: &mut Vec<T>,
+    source: &[u32],
+    moved: &[bool],
+) {
     into.resize(from.len(), T::default());
+    let blocks_per_chunk = SORT_CHUNK / PERMUTE_BLOCK;
+    let moved_count = moved.iter().filter(|&&m| m).count();
     let old = &*from;
+    if 2 * moved_count > moved.len() {
+        into.par_chunks_mut(SORT_CHUNK)
+            .zip(source.par_chunks(SORT_CHUNK))
+            .for_each(|(out, slots)| {
+                for (o, &i) in out.iter_mut().zip(slots) {
+                    *o = old[i as usize];
+                }
+            });
+        std::mem::swap(from, into);
+        return;
+    }
     into.par_chunks_mut(SORT_CHUNK)
         .zip(source.par_chunks(SORT_CHUNK))
-        .for_each(|(out, slots)| {
-            for (o, &i) in out.iter_mut().zip(slots) {
-                *o = old[i as usize];
+        .zip(moved.par_chunks(blocks_per_chunk))
+        .for_each(|((out, slots), flags)| {
+            let blocks = out
+                .chunks_mut(PERMUTE_BLOCK)
+                .zip(slots.chunks(PERMUTE_BLOCK));
+            for ((out, slots), _) in blocks.zip(flags).filter(|(_, &m)| m) {
+                for (o, &i) in out.iter_mut().zip(slots) {
+                    *o = old[i as usize];
+                }
             }
         });
-    std::mem::swap(from, into);
+    from.par_chunks_mut(SORT_CHUNK)
+        .zip(into.par_chunks(SORT_CHUNK))
+        .zip(moved.par_chunks(blocks_per_chunk))
+        .for_each(|((values, new), flags)| {
+            let blocks = values
+                .chunks_mut(PERMUTE_BLOCK)
+                .zip(new.chunks(PERMUTE_BLOCK));
+            for ((values, new), _) in blocks.zip(flags).filter(|(_, &m)| m) {
+                values.copy_from_slice(new);
+            }
+        });
+}
+
+/// For every [`PERMUTE_BLOCK`] of sorted slots, whether one of them takes a
+/// parcel other than the one in it (`source[t] ≠ t`).
+fn mark_moved_blocks(source: &[u32], moved: &mut Vec<bool>) {
+    moved.resize(source.len().div_ceil(PERMUTE_BLOCK), false);
+    moved
+        .par_chunks_mut(SORT_CHUNK / PERMUTE_BLOCK)
+        .zip(source.par_chunks(SORT_CHUNK))
+        .enumerate()
+        .for_each(|(c, (flags, slots))| {
+            for (b, (flag, block)) in flags
+                .iter_mut()
+                .zip(slots.chunks(PERMUTE_BLOCK))
+                .enumerate()
+            {
+                let first = (c * SORT_CHUNK + b * PERMUTE_BLOCK) as u32;
+                *flag = block.iter().zip(first..).any(|(&s, t)| s != t);
+            }
+        });
 }
 
 /// Parcels per chunk of the sort's parallel passes.
@@ -433,7 +499,10 @@ impl CellSort {
         /// the counts and each parcel's slot are found in blocks of parcels, in
         /// parallel on long arrays (`CellSort::place`). The order is the same
         /// for any thread count. Parcels whose cells are already in order (a
-        /// bed at rest) are not moved; only the offsets are renewed.
+        /// bed at rest) are not moved; only the offsets are renewed. Where
+        /// fewer than half the blocks of slots take new parcels (a settled
+        /// bed whose parcels jitter across cell faces), only those blocks are
+        /// rewritten (`permute`).
         pub fn sort(&mut self, grid: &Grid, parcels: &mut Parcels) [sort_avx512, sort_avx2, sort_portable] {
             let cells = grid.cell_count();
             let len = parcels.len();
@@ -462,23 +531,13 @@ impl CellSort {
                 return;
             }
             self.place(cells);
-            permute(
-                &mut parcels.position,
-                &mut self.scratch_vectors,
-                &self.source,
-            );
-            permute(
-                &mut parcels.velocity,
-                &mut self.scratch_vectors,
-                &self.source,
-            );
-            permute(&mut parcels.radius, &mut self.scratch_scalars, &self.source);
-            permute(&mut parcels.count, &mut self.scratch_scalars, &self.source);
-            permute(
-                &mut parcels.species,
-                &mut self.scratch_species,
-                &self.source,
-            );
+            mark_moved_blocks(&self.source, &mut self.moved_blocks);
+            let (source, moved) = (&self.source, &self.moved_blocks);
+            permute(&mut parcels.position, &mut self.scratch_vectors, source, moved);
+            permute(&mut parcels.velocity, &mut self.scratch_vectors, source, moved);
+            permute(&mut parcels.radius, &mut self.scratch_scalars, source, moved);
+            permute(&mut parcels.count, &mut self.scratch_scalars, source, moved);
+            permute(&mut parcels.species, &mut self.scratch_species, source, moved);
         }
     }
 
@@ -701,6 +760,68 @@ mod tests {
             expected[c + 1] += expected[c];
         }
         assert_eq!(sort.cell_offsets(), &expected[..]);
+    }
+
+    #[test]
+    fn a_few_parcels_out_of_order_move_by_blocks_as_in_a_full_sort() {
+        // Twenty blocks of slots, sorted; then a few parcels near the end
+        // cross into the next cell, as in a bed at rest, so that only the
+        // last blocks' slots change.
+        let grid = Grid::new([6, 5, 8], [1.0; 3], [0.0; 3]).unwrap();
+        let mut parcels = scattered_parcels(&grid, 20 * PERMUTE_BLOCK, 7);
+        for (i, kind) in parcels.species.iter_mut().enumerate() {
+            *kind = (i % 5) as u16;
+        }
+        let mut sort = CellSort::new();
+        sort.sort(&grid, &mut parcels);
+        let cells = grid.cell_count();
+        for c in [cells - 9, cells - 6, cells - 3] {
+            let r = sort.cell_range(c);
+            let [i, j, k] = grid.cell_ijk(c + 1);
+            parcels.position[r.start] = DVec3::new(i as f64, j as f64, k as f64) + 0.25;
+        }
+        // What a stable sort by cell gives.
+        let mut order: Vec<usize> = (0..parcels.len()).collect();
+        order.sort_by_key(|&n| cell_index_of(&grid, parcels.position[n]));
+        let expected = Parcels {
+            position: order.iter().map(|&n| parcels.position[n]).collect(),
+            velocity: order.iter().map(|&n| parcels.velocity[n]).collect(),
+            radius: order.iter().map(|&n| parcels.radius[n]).collect(),
+            count: order.iter().map(|&n| parcels.count[n]).collect(),
+            species: order.iter().map(|&n| parcels.species[n]).collect(),
+        };
+        sort.sort(&grid, &mut parcels);
+        let moved = sort.moved_blocks.iter().filter(|&&m| m).count();
+        assert!(
+            (1..sort.moved_blocks.len() / 2).contains(&moved),
+            "the blocks' way is taken: {moved} of {} blocks moved",
+            sort.moved_blocks.len()
+        );
+        assert_eq!(parcels, expected);
+    }
+
+    #[test]
+    fn a_block_with_one_new_slot_is_marked_and_permuted() {
+        // Slots 10·B − 1 and 10·B swap parcels: the block ending at the
+        // first and the block starting at the second each have one new
+        // slot.
+        let len = 20 * PERMUTE_BLOCK + 7;
+        let edge = 10 * PERMUTE_BLOCK;
+        let mut source: Vec<u32> = (0..len as u32).collect();
+        source.swap(edge - 1, edge);
+        let mut moved = Vec::new();
+        mark_moved_blocks(&source, &mut moved);
+        let marked: Vec<usize> = (0..moved.len()).filter(|&b| moved[b]).collect();
+        assert_eq!(marked, [9, 10]);
+        let mut values: Vec<f64> = (0..len).map(|i| i as f64).collect();
+        let mut scratch = vec![-1.0; 3];
+        permute(&mut values, &mut scratch, &source, &moved);
+        let expected: Vec<f64> = source.iter().map(|&s| s as f64).collect();
+        assert_eq!(values, expected);
+        // The same through the way that reads every slot.
+        let mut values: Vec<f64> = (0..len).map(|i| i as f64).collect();
+        permute(&mut values, &mut scratch, &source, &vec![true; moved.len()]);
+        assert_eq!(values, expected);
     }
 
     #[test]

@@ -228,6 +228,7 @@ impl Grid {
     }
 
     /// The upper corner of the block (m).
+    #[inline]
     pub fn upper(&self) -> [f64; 3] {
         let mut u = self.origin;
         for (a, value) in u.iter_mut().enumerate() {

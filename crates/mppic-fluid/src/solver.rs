@@ -1012,14 +1012,7 @@ impl FluidSolver {
         views: &[CouplingView<'_>; 3],
         state: &FluidState,
     ) {
-        outflow(
-            team,
-            &self.sets,
-            views,
-            state,
-            [&mut self.div],
-            |set, idx, u, cv, inv_h| [set.flows(idx, u, cv, inv_h)[0]],
-        );
+        outflow(team, &self.sets, views, state, [&mut self.div]);
     }
 
     /// [`FluidSolver::divergence`], and the particle volume flow out of
@@ -1039,7 +1032,6 @@ impl FluidSolver {
             views,
             state,
             [&mut self.div, &mut self.particle_div],
-            FaceSet::flows,
         );
     }
 
@@ -1185,9 +1177,10 @@ fn correction_control(
     }
 }
 
-/// Volume flows out of every cell (m³/s) into `outs`: the flows `flow`
-/// gives through each node of the three face sets (along +axis), out of the
-/// cell below the node and into the cell above it. On a `team` that serves
+/// Volume flows out of every cell (m³/s) into `outs`: the first `N` of
+/// [`FaceSet::flows`] (the mixture's, then the particles') through each
+/// node of the three face sets (along +axis), out of the cell below the
+/// node and into the cell above it. On a `team` that serves
 /// the grid, the lower and the upper half of the cell planes are two jobs.
 /// Each cell's sum is the one-thread pass's either way: it takes the same
 /// six flows, set by set in node order.
@@ -1197,7 +1190,6 @@ fn outflow<const N: usize>(
     views: &[CouplingView<'_>; 3],
     state: &FluidState,
     outs: [&mut [f64]; N],
-    flow: impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> [f64; N] + Sync,
 ) {
     // Cells per plane and planes, from the x set's nodes (nx + 1, ny, nz).
     let [_, ny, nz] = sets[0].dims;
@@ -1211,18 +1203,17 @@ fn outflow<const N: usize>(
         Some(team) if nz >= 2 => {
             let half = nz / 2;
             let mut lower = outs;
-            let upper = std::array::from_fn(|q| {
+            let upper: [&mut [f64]; N] = std::array::from_fn(|q| {
                 let (lo, up) = std::mem::take(&mut lower[q]).split_at_mut(half * plane);
                 lower[q] = lo;
                 up
             });
-            let flow = &flow;
             team.join(
-                || outflow_planes(sets, views, state, lower, plane, 0..half, flow),
-                || outflow_planes(sets, views, state, upper, plane, half..nz, flow),
+                || outflow_planes(sets, views, state, lower, plane, 0..half),
+                || outflow_planes(sets, views, state, upper, plane, half..nz),
             );
         }
-        _ => outflow_planes(sets, views, state, outs, plane, 0..nz, &flow),
+        _ => outflow_planes(sets, views, state, outs, plane, 0..nz),
     }
 }
 
@@ -1231,6 +1222,13 @@ fn outflow<const N: usize>(
 /// y sets, and of the z set those of node planes `planes.start ..=
 /// planes.end` (the lowest and the highest of these also face a cell
 /// outside `planes`, which they leave alone).
+///
+/// Every node's flow is taken once and goes out of the cell below it and
+/// into the cell above, set by set: each cell gets, in this order, −(x
+/// flow in) + (x flow out), then the same along y and z, as a pass over
+/// the nodes in storage order gives. The loops know each node's cells from
+/// its place in the grid. Along x, each row's flow through the face
+/// between two cells is carried from one cell to the next.
 fn outflow_planes<const N: usize>(
     sets: &[FaceSet; 3],
     views: &[CouplingView<'_>; 3],
@@ -1238,35 +1236,92 @@ fn outflow_planes<const N: usize>(
     mut outs: [&mut [f64]; N],
     plane: usize,
     planes: std::ops::Range<usize>,
-    flow: &impl Fn(&FaceSet, usize, f64, &CouplingView<'_>, f64) -> [f64; N],
 ) {
-    for out in outs.iter_mut() {
-        out.fill(0.0);
+    // The first N flows of a node.
+    #[inline(always)]
+    fn flow<const N: usize>(
+        set: &FaceSet,
+        idx: usize,
+        u: f64,
+        cv: &CouplingView<'_>,
+        inv_h: f64,
+    ) -> [f64; N] {
+        let flows = set.flows(idx, u, cv, inv_h);
+        std::array::from_fn(|q| flows[q])
     }
-    let first = (planes.start * plane) as u32;
-    let end = (planes.end * plane) as u32;
-    // NO_CELL (u32::MAX) lies past every cell, so the range leaves it out.
-    let here = |c: u32| (first..end).contains(&c);
-    for a in 0..3 {
-        let (u, _) = state.velocity.component(mppic_grid::Axis::ALL[a]);
-        let set = &sets[a];
-        let cv = &views[a];
+    // Cells per row and rows per plane (the y set has nx nodes per row,
+    // the x set ny rows per plane).
+    let (nx, ny) = (sets[1].dims[0], sets[0].dims[1]);
+    debug_assert_eq!(plane, nx * ny, "outflow: a cell plane is nx × ny");
+    let first = planes.start * plane;
+    for out in outs.iter() {
+        assert_eq!(
+            out.len(),
+            planes.len() * plane,
+            "outflow: one value per cell"
+        );
+    }
+    let velocity = |a: usize| state.velocity.component(mppic_grid::Axis::ALL[a]).0;
+    // x: node i of a row is the low face of cell i and the high face of
+    // cell i − 1; the first and the last face one cell each.
+    {
+        let (set, cv, u) = (&sets[0], &views[0], velocity(0));
         let inv_h = 1.0 / set.h;
-        let node_plane = set.strides[2];
-        let last_plane = planes.end + usize::from(a == 2);
-        for idx in planes.start * node_plane..last_plane * node_plane {
-            let [lo, up] = set.cells[idx];
-            let (lo_here, up_here) = (here(lo), here(up));
-            if !(lo_here || up_here) {
-                continue;
-            }
-            let q = flow(set, idx, u[idx], cv, inv_h);
-            for (out, q) in outs.iter_mut().zip(q) {
-                if lo_here {
-                    out[(lo - first) as usize] += q;
+        for k in planes.clone() {
+            for j in 0..ny {
+                let node = (nx + 1) * (j + ny * k);
+                let cell = nx * (j + ny * k) - first;
+                let mut inflow = flow::<N>(set, node, u[node], cv, inv_h);
+                for i in 0..nx {
+                    let idx = node + i + 1;
+                    let outflow = flow::<N>(set, idx, u[idx], cv, inv_h);
+                    for (out, (q_in, q_out)) in outs.iter_mut().zip(inflow.iter().zip(&outflow)) {
+                        out[cell + i] = (0.0 - q_in) + q_out;
+                    }
+                    inflow = outflow;
                 }
-                if up_here {
-                    out[(up - first) as usize] -= q;
+            }
+        }
+    }
+    // y: node row jj of a plane is the low face of cell row jj and the
+    // high face of row jj − 1.
+    {
+        let (set, cv, u) = (&sets[1], &views[1], velocity(1));
+        let inv_h = 1.0 / set.h;
+        for k in planes.clone() {
+            for jj in 0..=ny {
+                let node = nx * (jj + (ny + 1) * k);
+                for i in 0..nx {
+                    let idx = node + i;
+                    let q = flow::<N>(set, idx, u[idx], cv, inv_h);
+                    let cell = i + nx * (jj + ny * k);
+                    for (out, q) in outs.iter_mut().zip(q) {
+                        if jj > 0 {
+                            out[cell - nx - first] += q;
+                        }
+                        if jj < ny {
+                            out[cell - first] -= q;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // z: node plane kk is the low face of cell plane kk and the high face
+    // of plane kk − 1, each where it lies in `planes`.
+    let (set, cv, u) = (&sets[2], &views[2], velocity(2));
+    let inv_h = 1.0 / set.h;
+    for kk in planes.start..=planes.end {
+        let (below, above) = (kk > planes.start, kk < planes.end);
+        for c in 0..plane {
+            let idx = c + plane * kk;
+            let q = flow::<N>(set, idx, u[idx], cv, inv_h);
+            for (out, q) in outs.iter_mut().zip(q) {
+                if below {
+                    out[idx - plane - first] += q;
+                }
+                if above {
+                    out[idx - first] -= q;
                 }
             }
         }

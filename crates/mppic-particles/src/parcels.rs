@@ -398,19 +398,8 @@ fn permute<T: Copy + Default + Send + Sync>(
 ) {
     into.resize(from.len(), T::default());
     let blocks_per_chunk = SORT_CHUNK / PERMUTE_BLOCK;
-    let moved_count = moved.iter().filter(|&&m| m).count();
+    let every = 2 * moved.iter().filter(|&&m| m).count() > moved.len();
     let old = &*from;
-    if 2 * moved_count > moved.len() {
-        into.par_chunks_mut(SORT_CHUNK)
-            .zip(source.par_chunks(SORT_CHUNK))
-            .for_each(|(out, slots)| {
-                for (o, &i) in out.iter_mut().zip(slots) {
-                    *o = old[i as usize];
-                }
-            });
-        std::mem::swap(from, into);
-        return;
-    }
     into.par_chunks_mut(SORT_CHUNK)
         .zip(source.par_chunks(SORT_CHUNK))
         .zip(moved.par_chunks(blocks_per_chunk))
@@ -418,12 +407,16 @@ fn permute<T: Copy + Default + Send + Sync>(
             let blocks = out
                 .chunks_mut(PERMUTE_BLOCK)
                 .zip(slots.chunks(PERMUTE_BLOCK));
-            for ((out, slots), _) in blocks.zip(flags).filter(|(_, &m)| m) {
+            for ((out, slots), _) in blocks.zip(flags).filter(|(_, &m)| every || m) {
                 for (o, &i) in out.iter_mut().zip(slots) {
                     *o = old[i as usize];
                 }
             }
         });
+    if every {
+        std::mem::swap(from, into);
+        return;
+    }
     from.par_chunks_mut(SORT_CHUNK)
         .zip(into.par_chunks(SORT_CHUNK))
         .zip(moved.par_chunks(blocks_per_chunk))

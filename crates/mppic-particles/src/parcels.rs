@@ -384,7 +384,7 @@ const PERMUTE_BLOCK: usize = 512;
 
 /// `from[t] = old from[source[t]]` for every slot, through `into` (the
 /// scratch array of the type). Where most blocks of slots take new parcels
-/// (`moved`, [`mark_moved_blocks`]), every slot is read into `into` and the
+/// (`every`, from [`mark_moved_blocks`]), every slot is read into `into` and the
 /// two arrays are swapped (`into` then holds the old order, free for the
 /// next array of the same type). Where most keep theirs, as in a bed at
 /// rest whose parcels only jitter across cell faces, only the moved blocks
@@ -395,10 +395,10 @@ fn permute<T: Copy + Default + Send + Sync>(
     into: &mut Vec<T>,
     source: &[u32],
     moved: &[bool],
+    every: bool,
 ) {
     into.resize(from.len(), T::default());
     let blocks_per_chunk = SORT_CHUNK / PERMUTE_BLOCK;
-    let every = 2 * moved.iter().filter(|&&m| m).count() > moved.len();
     let old = &*from;
     into.par_chunks_mut(SORT_CHUNK)
         .zip(source.par_chunks(SORT_CHUNK))
@@ -431,8 +431,9 @@ fn permute<T: Copy + Default + Send + Sync>(
 }
 
 /// For every [`PERMUTE_BLOCK`] of sorted slots, whether one of them takes a
-/// parcel other than the one in it (`source[t] ≠ t`).
-fn mark_moved_blocks(source: &[u32], moved: &mut Vec<bool>) {
+/// parcel other than the one in it (`source[t] ≠ t`); returns whether more
+/// than half the blocks do (then [`permute`] reads every slot).
+fn mark_moved_blocks(source: &[u32], moved: &mut Vec<bool>) -> bool {
     moved.resize(source.len().div_ceil(PERMUTE_BLOCK), false);
     moved
         .par_chunks_mut(SORT_CHUNK / PERMUTE_BLOCK)
@@ -448,6 +449,7 @@ fn mark_moved_blocks(source: &[u32], moved: &mut Vec<bool>) {
                 *flag = block.iter().zip(first..).any(|(&s, t)| s != t);
             }
         });
+    2 * moved.iter().filter(|&&m| m).count() > moved.len()
 }
 
 /// Parcels per chunk of the sort's parallel passes.
@@ -524,13 +526,13 @@ impl CellSort {
                 return;
             }
             self.place(cells);
-            mark_moved_blocks(&self.source, &mut self.moved_blocks);
+            let every = mark_moved_blocks(&self.source, &mut self.moved_blocks);
             let (source, moved) = (&self.source, &self.moved_blocks);
-            permute(&mut parcels.position, &mut self.scratch_vectors, source, moved);
-            permute(&mut parcels.velocity, &mut self.scratch_vectors, source, moved);
-            permute(&mut parcels.radius, &mut self.scratch_scalars, source, moved);
-            permute(&mut parcels.count, &mut self.scratch_scalars, source, moved);
-            permute(&mut parcels.species, &mut self.scratch_species, source, moved);
+            permute(&mut parcels.position, &mut self.scratch_vectors, source, moved, every);
+            permute(&mut parcels.velocity, &mut self.scratch_vectors, source, moved, every);
+            permute(&mut parcels.radius, &mut self.scratch_scalars, source, moved, every);
+            permute(&mut parcels.count, &mut self.scratch_scalars, source, moved, every);
+            permute(&mut parcels.species, &mut self.scratch_species, source, moved, every);
         }
     }
 
@@ -803,17 +805,20 @@ mod tests {
         let mut source: Vec<u32> = (0..len as u32).collect();
         source.swap(edge - 1, edge);
         let mut moved = Vec::new();
-        mark_moved_blocks(&source, &mut moved);
+        assert!(
+            !mark_moved_blocks(&source, &mut moved),
+            "2 of 21 blocks moved"
+        );
         let marked: Vec<usize> = (0..moved.len()).filter(|&b| moved[b]).collect();
         assert_eq!(marked, [9, 10]);
         let mut values: Vec<f64> = (0..len).map(|i| i as f64).collect();
         let mut scratch = vec![-1.0; 3];
-        permute(&mut values, &mut scratch, &source, &moved);
+        permute(&mut values, &mut scratch, &source, &moved, false);
         let expected: Vec<f64> = source.iter().map(|&s| s as f64).collect();
         assert_eq!(values, expected);
         // The same through the way that reads every slot.
         let mut values: Vec<f64> = (0..len).map(|i| i as f64).collect();
-        permute(&mut values, &mut scratch, &source, &vec![true; moved.len()]);
+        permute(&mut values, &mut scratch, &source, &moved, true);
         assert_eq!(values, expected);
     }
 

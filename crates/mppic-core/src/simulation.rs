@@ -700,7 +700,6 @@ impl Simulation {
                 *o = offsets[k * per_layer];
             }
             let omega = self.grid.cell_volume();
-            self.theta_p.fill(0.0);
             let interp = &self.interp;
             let parcels = &self.parcels;
             ColouredScatter::run(
@@ -709,7 +708,8 @@ impl Simulation {
                     self.theta_p.as_mut_slice(),
                     interp,
                     OperatorSet::Cell,
-                )],
+                )
+                .zeroed()],
                 |_, range, sink| {
                     interp.for_each_stencil(&parcels.position, range, |n, st| {
                         let volume = parcels.parcel_volume(n) / omega;
@@ -761,7 +761,8 @@ impl Simulation {
             let velocity = &self.fluid_state.velocity;
             let reads = law.reads();
             self.drag.resize(parcels.len(), 0.0);
-            self.coupling.clear();
+            // The sums start from zero: each part is zeroed by the scatter
+            // just before it is added into (see `Target::zeroed`).
             let ([hx, hy, hz], [fx, fy, fz]) = self.coupling.rows_mut();
             let set = |a: Axis| OperatorSet::Face(a);
             let targets = [
@@ -771,7 +772,8 @@ impl Simulation {
                 Target::interleaved(fx, interp, set(Axis::X), FLUX_SUMS),
                 Target::interleaved(fy, interp, set(Axis::Y), FLUX_SUMS),
                 Target::interleaved(fz, interp, set(Axis::Z), FLUX_SUMS),
-            ];
+            ]
+            .map(Target::zeroed);
             let slots = self.drag.as_mut_slice();
             ColouredScatter::run_with_slots(&self.layer_offsets, targets, slots, |_, range, drag, sink| {
                 let mut stencils = StencilBlock::default();
@@ -842,8 +844,6 @@ impl Simulation {
             let Some(mean) = self.stress.as_mut().and_then(|s| s.mean.as_mut()) else {
                 return;
             };
-            mean.momentum.fill(0.0);
-            mean.mass.fill(0.0);
             let interp = &self.interp;
             let parcels = &self.parcels;
             let species = &self.species;
@@ -855,7 +855,8 @@ impl Simulation {
                 Target::new(mean.mass.x.as_mut_slice(), interp, set(Axis::X)),
                 Target::new(mean.mass.y.as_mut_slice(), interp, set(Axis::Y)),
                 Target::new(mean.mass.z.as_mut_slice(), interp, set(Axis::Z)),
-            ];
+            ]
+            .map(Target::zeroed);
             ColouredScatter::run(&self.layer_offsets, targets, |_, range, sink| {
                 interp.for_each_stencil(&parcels.position, range, |n, st| {
                     let mass = parcels.parcel_mass(n, species);

@@ -18,6 +18,8 @@ pub struct Target<'a> {
     pub values: &'a mut [f64],
     /// Nodes per z-layer.
     pub layer_stride: usize,
+    /// Whether the scatter sets the values to zero first ([`Target::zeroed`]).
+    zero_first: bool,
 }
 
 impl<'a> Target<'a> {
@@ -32,7 +34,22 @@ impl<'a> Target<'a> {
         Self {
             values,
             layer_stride: d[0] * d[1],
+            zero_first: false,
         }
+    }
+
+    /// The same target, set to zero by the scatter before any parcel adds
+    /// to it: the sums start from zero whatever the values held. Each
+    /// first-colour layer zeroes its own window just before its parcels
+    /// add into it, on that layer's thread and while that part is in
+    /// cache, rather than in one pass over the whole array first on the
+    /// calling thread (on problem B's coupling sums, 22 MB each step); the
+    /// node layers no such window covers are zeroed before the colours
+    /// run. The sums are the same bits as from a target filled with zeros
+    /// beforehand.
+    pub fn zeroed(mut self) -> Self {
+        self.zero_first = true;
+        self
     }
 }
 
@@ -55,6 +72,7 @@ impl<'a> Target<'a> {
         Self {
             values,
             layer_stride: width * d[0] * d[1],
+            zero_first: false,
         }
     }
 }
@@ -64,6 +82,7 @@ struct RawTarget {
     ptr: *mut f64,
     len: usize,
     layer_stride: usize,
+    zero_first: bool,
 }
 
 // SAFETY: the pointers are only written through `LayerSink::add`, which
@@ -311,23 +330,50 @@ impl ColouredScatter {
     /// turn, the layers of a colour in parallel.
     fn in_colours<const N: usize, F>(
         layer_offsets: &[usize],
-        targets: [Target<'_>; N],
+        mut targets: [Target<'_>; N],
         per_layer: F,
     ) where
         F: Fn(usize, &mut LayerSink<'_, N>) + Sync,
     {
         let layers = layer_offsets.len().saturating_sub(1);
+        // Node range of layer `k`'s window on a target of `len` values.
+        let window_of = |layer_stride: usize, len: usize, k: usize| {
+            let lo = (k.saturating_sub(1) * layer_stride).min(len);
+            let hi = ((k + 2) * layer_stride).min(len);
+            lo..hi
+        };
+        // The first colour's layers are 0, 3, 6, …: their windows follow
+        // one another from node 0 to the end of the last one's. What lies
+        // past it (the top one or two node layers, or everything when there
+        // are no layers) is zeroed here; the windows, by their layers.
+        let first_colour = layers.div_ceil(3);
+        for t in targets.iter_mut().filter(|t| t.zero_first) {
+            let covered = match first_colour {
+                0 => 0,
+                c => window_of(t.layer_stride, t.values.len(), 3 * (c - 1)).end,
+            };
+            t.values[covered..].fill(0.0);
+        }
         let raw = targets.map(|t| RawTarget {
             ptr: t.values.as_mut_ptr(),
             len: t.values.len(),
             layer_stride: t.layer_stride,
+            zero_first: t.zero_first,
         });
         let run_layer = |k: usize| {
-            let window = raw.map(|t| {
-                let lo = k.saturating_sub(1) * t.layer_stride;
-                let hi = ((k + 2) * t.layer_stride).min(t.len);
-                lo..hi
-            });
+            let window = raw.map(|t| window_of(t.layer_stride, t.len, k));
+            if k.is_multiple_of(3) {
+                for (t, w) in raw.iter().zip(&window) {
+                    if t.zero_first {
+                        // SAFETY: the window lies inside the target, and no
+                        // other layer of this colour touches it (see
+                        // `RawTarget`); nothing else holds the values while
+                        // the scatter runs.
+                        unsafe { std::slice::from_raw_parts_mut(t.ptr.add(w.start), w.len()) }
+                            .fill(0.0);
+                    }
+                }
+            }
             let mut sink = LayerSink {
                 targets: raw,
                 window,

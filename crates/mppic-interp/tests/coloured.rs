@@ -244,3 +244,84 @@ fn slots_past_the_parcels_are_refused() {
 fn decreasing_offsets_are_refused() {
     with_slots(&[0, 3, 2, 4], 4);
 }
+
+/// A target marked `zeroed` and filled with junk gives the same bits as one
+/// filled with zeros beforehand, on every layer count (the first colour's
+/// windows end one or two node layers short of the top, or reach it), for
+/// cell, z-face and interleaved targets, with empty layers, on one and on
+/// three threads; with no layers at all it is zeroed whole.
+#[test]
+fn zeroed_targets_start_from_zero() {
+    for nz in 1..=8 {
+        let grid = Grid::new([4, 3, nz], [0.1, 0.2, 0.1], [0.0; 3]).unwrap();
+        let interp = Interpolator::new(&grid);
+        let (mut pos, _) = sorted_parcels(&grid, &interp, 400, 5 + nz as u64);
+        // No parcels in layer 1: its window is still zeroed.
+        pos.retain(|p| interp.stencil(*p).cell[2] != 1);
+        let mut offsets = vec![0usize; nz + 1];
+        for p in &pos {
+            offsets[interp.stencil(*p).cell[2] as usize + 1] += 1;
+        }
+        for k in 0..nz {
+            offsets[k + 1] += offsets[k];
+        }
+        let zset = OperatorSet::Face(Axis::Z);
+        let cells: usize = interp.dims(OperatorSet::Cell).iter().product();
+        let zfaces: usize = interp.dims(zset).iter().product();
+        let sums = |threads: usize, junk: Option<f64>| {
+            let fill = junk.unwrap_or(0.0);
+            let (mut cell, mut zf, mut packed) = (
+                vec![fill; cells],
+                vec![fill; zfaces],
+                vec![fill; 3 * zfaces],
+            );
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut targets = [
+                    Target::new(&mut cell, &interp, OperatorSet::Cell),
+                    Target::new(&mut zf, &interp, zset),
+                    Target::interleaved(&mut packed, &interp, zset, 3),
+                ];
+                if junk.is_some() {
+                    targets = targets.map(Target::zeroed);
+                }
+                ColouredScatter::run(&offsets, targets, |_, range, sink| {
+                    for n in range {
+                        let st = interp.stencil(pos[n]);
+                        let v = 0.3 + n as f64 * 1e-2;
+                        sink.scatter(0, &interp, OperatorSet::Cell, &st, v);
+                        sink.scatter(1, &interp, zset, &st, 1.0 / v);
+                        sink.scatter_many(2, &interp, zset, &st, [v, 2.0 * v, -v]);
+                    }
+                });
+            });
+            [cell, zf, packed]
+        };
+        let reference = sums(1, None);
+        assert!(reference[0].iter().any(|&v| v != 0.0));
+        for threads in [1, 3] {
+            for junk in [f64::NAN, 7.5] {
+                let zeroed = sums(threads, Some(junk));
+                for (r, z) in reference.iter().zip(&zeroed) {
+                    assert_eq!(r.len(), z.len());
+                    for (a, b) in r.iter().zip(z) {
+                        assert_eq!(a.to_bits(), b.to_bits(), "nz {nz}, {threads} threads");
+                    }
+                }
+            }
+        }
+    }
+    // No layers: nothing scatters, the whole target is zeroed.
+    let grid = Grid::new([2, 2, 2], [1.0; 3], [0.0; 3]).unwrap();
+    let interp = Interpolator::new(&grid);
+    let mut cell = vec![f64::NAN; grid.cell_count()];
+    ColouredScatter::run(
+        &[0],
+        [Target::new(&mut cell, &interp, OperatorSet::Cell).zeroed()],
+        |_, _, _| {},
+    );
+    assert!(cell.iter().all(|&v| v.to_bits() == 0));
+}

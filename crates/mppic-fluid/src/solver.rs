@@ -1180,9 +1180,10 @@ fn correction_control(
 /// Volume flows out of every cell (m³/s) into `outs`: the first `N` of
 /// [`FaceSet::flows`] (the mixture's, then the particles') through each
 /// node of the three face sets (along +axis), out of the cell below the
-/// node and into the cell above it. On a `team` that serves
-/// the grid, the lower and the upper half of the cell planes are two jobs.
-/// Each cell's sum is the one-thread pass's either way: it takes the same
+/// node and into the cell above it. On a `team` that serves the grid, the
+/// lower and the upper half of the cell planes are two jobs; on a grid of
+/// [`PAR_MIN`] cells or more, groups of planes are rayon's jobs. Each
+/// cell's sum is the one-thread pass's on every path: it takes the same
 /// six flows, set by set in node order.
 fn outflow<const N: usize>(
     team: Option<&Team>,
@@ -1201,20 +1202,59 @@ fn outflow<const N: usize>(
     );
     match team_for(team, cells) {
         Some(team) if nz >= 2 => {
-            let half = nz / 2;
-            let mut lower = outs;
-            let upper: [&mut [f64]; N] = std::array::from_fn(|q| {
-                let (lo, up) = std::mem::take(&mut lower[q]).split_at_mut(half * plane);
-                lower[q] = lo;
-                up
-            });
+            let (lower, upper) = split_planes(outs, nz / 2 * plane);
             team.join(
-                || outflow_planes(sets, views, state, lower, plane, 0..half),
-                || outflow_planes(sets, views, state, upper, plane, half..nz),
+                || outflow_planes(sets, views, state, lower, plane, 0..nz / 2),
+                || outflow_planes(sets, views, state, upper, plane, nz / 2..nz),
             );
+        }
+        _ if cells >= PAR_MIN && rayon::current_num_threads() > 1 => {
+            let grain = OUTFLOW_JOB_CELLS.div_ceil(plane).max(1);
+            outflow_in_groups(sets, views, state, outs, plane, 0..nz, grain);
         }
         _ => outflow_planes(sets, views, state, outs, plane, 0..nz),
     }
+}
+
+/// The fewest cells in one rayon job of [`outflow`] (problem B's
+/// 40 × 40 × 80 grid makes 16 jobs of 5 planes).
+const OUTFLOW_JOB_CELLS: usize = 8192;
+
+/// Each of `outs` split after its first `at` values.
+fn split_planes<const N: usize>(
+    outs: [&mut [f64]; N],
+    at: usize,
+) -> ([&mut [f64]; N], [&mut [f64]; N]) {
+    let mut lower = outs;
+    let upper: [&mut [f64]; N] = std::array::from_fn(|q| {
+        let (lo, up) = std::mem::take(&mut lower[q]).split_at_mut(at);
+        lower[q] = lo;
+        up
+    });
+    (lower, upper)
+}
+
+/// [`outflow_planes`] of the cell planes `planes`, halved by
+/// `rayon::join` down to groups of at most `grain` planes.
+fn outflow_in_groups<const N: usize>(
+    sets: &[FaceSet; 3],
+    views: &[CouplingView<'_>; 3],
+    state: &FluidState,
+    outs: [&mut [f64]; N],
+    plane: usize,
+    planes: std::ops::Range<usize>,
+    grain: usize,
+) {
+    if planes.len() <= grain {
+        outflow_planes(sets, views, state, outs, plane, planes);
+        return;
+    }
+    let mid = planes.start + planes.len() / 2;
+    let (lower, upper) = split_planes(outs, (mid - planes.start) * plane);
+    rayon::join(
+        || outflow_in_groups(sets, views, state, lower, plane, planes.start..mid, grain),
+        || outflow_in_groups(sets, views, state, upper, plane, mid..planes.end, grain),
+    );
 }
 
 /// [`outflow`] into the cells of the cell planes `planes` (`plane` cells
@@ -2054,7 +2094,12 @@ mod tests {
     /// matrices whose rows differ, and rows of every kind (fixed,
     /// pressure, interior, short and full).
     fn stepped_solver() -> (FluidSolver, FluidState) {
-        let grid = Grid::from_extent([6, 5, 7], [0.06, 0.05, 0.07], [0.0; 3]).unwrap();
+        stepped_solver_on([6, 5, 7])
+    }
+
+    /// [`stepped_solver`] on `cells` cells of 1 cm.
+    fn stepped_solver_on(cells: [usize; 3]) -> (FluidSolver, FluidState) {
+        let grid = Grid::from_extent(cells, cells.map(|n| 0.01 * n as f64), [0.0; 3]).unwrap();
         let inlet = Patch {
             name: "inlet".into(),
             side: Side::ZMin,
@@ -2101,6 +2146,38 @@ mod tests {
                 .unwrap();
         }
         (fluid, state)
+    }
+
+    /// On a grid of at least `PAR_MIN` cells, whose passes (the
+    /// divergences' plane groups among them) are rayon's jobs, three steps
+    /// give the same bits on one thread and on three: velocities,
+    /// pressure and the particle outflow of every cell.
+    #[test]
+    fn a_large_grid_steps_the_same_bits_on_any_thread_count() {
+        let cells = [34, 32, 31];
+        assert!(cells.iter().product::<usize>() >= PAR_MIN);
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let (fluid, state) = stepped_solver_on(cells);
+                let mut bits: Vec<u64> = fluid
+                    .particle_outflow()
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect();
+                for a in mppic_grid::Axis::ALL {
+                    bits.extend(state.velocity.component(a).0.iter().map(|v| v.to_bits()));
+                }
+                bits.extend(state.pressure.as_slice().iter().map(|v| v.to_bits()));
+                bits
+            })
+        };
+        let one = on(1);
+        assert!(one.iter().any(|&b| f64::from_bits(b) != 0.0));
+        assert!(one == on(3), "three threads differ from one");
     }
 
     /// The inner rows' short ways give every row's bits of the general

@@ -286,7 +286,7 @@ impl PackedCoupling {
         let rows: [(&[f64], &[&'static str]); 2] =
             [(&self.hat[axis], hat_names), (&self.flux[axis], flux_names)];
         for (values, names) in rows {
-            if let Some(j) = values.iter().position(|v| !v.is_finite()) {
+            if let Some(j) = mppic_grid::first_non_finite(values) {
                 let (node, q) = (j / names.len(), j % names.len());
                 let [nx, ny, _] = dims;
                 return Err(FluidError::NonFinite {

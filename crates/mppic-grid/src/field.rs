@@ -215,11 +215,28 @@ impl<L: Location> Field<L> {
 
     /// The first node holding a non-finite value, as `(i, j, k)`.
     pub fn first_non_finite(&self) -> Option<[usize; 3]> {
-        self.values
-            .iter()
-            .position(|v| !v.is_finite())
-            .map(|index| self.ijk_of(index))
+        first_non_finite(&self.values).map(|index| self.ijk_of(index))
     }
+}
+
+/// Values tested for finiteness at a time by [`first_non_finite`].
+const FINITE_BLOCK: usize = 512;
+
+/// The index of the first value of `values` that is NaN or infinite.
+///
+/// Blocks of values are tested whole, with no early exit inside a block, so
+/// that the test compiles to vector instructions (a search that stops at
+/// the first bad value runs one value at a time); only a block that holds a
+/// bad value is searched value by value. Per-step checks run this over
+/// every field and coupling sum (2.75 million values on problem B).
+pub fn first_non_finite(values: &[f64]) -> Option<usize> {
+    let bad = |block: &[f64]| block.iter().fold(false, |bad, v| bad | !v.is_finite());
+    let block = values.chunks(FINITE_BLOCK).position(bad)?;
+    let start = block * FINITE_BLOCK;
+    values[start..]
+        .iter()
+        .position(|v| !v.is_finite())
+        .map(|i| start + i)
 }
 
 impl<L: Location> Index<usize> for Field<L> {
@@ -341,5 +358,36 @@ mod tests {
         *f.at_mut(1, 0, 1) = f64::NAN;
         assert_eq!(f.first_non_finite(), Some([1, 0, 1]));
         assert!(f.max().is_nan());
+    }
+
+    /// The blocked search names the first bad value wherever it lies
+    /// (first, last, either side of a block's edge, in a short last block),
+    /// whichever kind it is, with later bad values after it; and none in a
+    /// finite or an empty slice.
+    #[test]
+    fn first_non_finite_is_the_first_bad_value() {
+        assert_eq!(first_non_finite(&[]), None);
+        for len in [1, 7, FINITE_BLOCK, FINITE_BLOCK + 1, 3 * FINITE_BLOCK + 5] {
+            let finite: Vec<f64> = (0..len).map(|i| i as f64 * 0.5 - 3.0).collect();
+            assert_eq!(first_non_finite(&finite), None, "len {len}");
+            let places = [
+                0,
+                len / 2,
+                len - 1,
+                FINITE_BLOCK - 1,
+                FINITE_BLOCK,
+                2 * FINITE_BLOCK + 3,
+            ];
+            for &at in places.iter().filter(|&&at| at < len) {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut v = finite.clone();
+                    v[at] = bad;
+                    if at + 1 < len {
+                        v[len - 1] = f64::NAN;
+                    }
+                    assert_eq!(first_non_finite(&v), Some(at), "len {len}, at {at}, {bad}");
+                }
+            }
+        }
     }
 }

@@ -40,7 +40,7 @@ pub use boundary::{
     BoundaryFace, BoundaryKind, BoundaryLayout, Patch, PatchError, PatchId, PatchRegion, Side,
 };
 pub use field::{
-    Cell, CellField, FaceFields, Field, Location, XFace, XFaceField, YFace, YFaceField, ZFace,
-    ZFaceField,
+    first_non_finite, Cell, CellField, FaceFields, Field, Location, XFace, XFaceField, YFace,
+    YFaceField, ZFace, ZFaceField,
 };
 pub use geometry::{Axis, Grid, GridError};

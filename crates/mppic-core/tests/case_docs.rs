@@ -119,20 +119,23 @@ fn shipped_cases_parse_and_validate() {
 /// misspelt name is an error that names the field's place in the file.
 #[test]
 fn velocity_correction_is_read_by_name() {
-    // Problem C names no solver, so it gets the default.
-    let path = root().join("cases/gravity-settling.ron");
+    // Problem D names no solver, so it gets the default.
+    let path = root().join("cases/particle-jet.ron");
     let text = std::fs::read_to_string(&path).unwrap();
     let shipped = CaseFile::parse(&text, &path).unwrap();
     assert_eq!(
         shipped.solver.velocity_correction,
         mppic_core::case::VelocityCorrectionConfig::Simplec
     );
-    let bed = root().join("cases/fluidized-bed.ron");
-    let bed = CaseFile::parse(&std::fs::read_to_string(&bed).unwrap(), &bed).unwrap();
-    assert_eq!(
-        bed.solver.velocity_correction,
-        mppic_core::case::VelocityCorrectionConfig::NeighbourCorrector
-    );
+    for named in ["fluidized-bed.ron", "gravity-settling.ron"] {
+        let path = root().join("cases").join(named);
+        let case = CaseFile::parse(&std::fs::read_to_string(&path).unwrap(), &path).unwrap();
+        assert_eq!(
+            case.solver.velocity_correction,
+            mppic_core::case::VelocityCorrectionConfig::NeighbourCorrector,
+            "{named}"
+        );
+    }
     let anchor = "    time: Time(";
     assert!(text.contains(anchor));
     let with = text.replacen(
@@ -152,7 +155,7 @@ fn velocity_correction_is_read_by_name() {
     );
     let err = CaseFile::parse(&misspelt, &path).unwrap_err().to_string();
     assert!(
-        err.contains("Piso") && err.contains("gravity-settling.ron"),
+        err.contains("Piso") && err.contains("particle-jet.ron"),
         "{err}"
     );
 }

@@ -117,6 +117,29 @@ impl SyncPtr {
     }
 }
 
+/// `diag[c] += Σ` of the couplings `[cx, cy, cz]` of each cell `c` of
+/// cell plane `k` to its neighbours ([`Stencil::add_couplings_to_diagonal`]),
+/// `diag` holding that plane's values.
+fn couplings_into_plane(dims: [usize; 3], [cx, cy, cz]: [&[f64]; 3], k: usize, diag: &mut [f64]) {
+    let [nx, ny, _] = dims;
+    for j in 0..ny {
+        for i in 0..nx {
+            let c = i + nx * (j + ny * k);
+            let mut s = cx[c] + cy[c] + cz[c];
+            if i > 0 {
+                s += cx[c - 1];
+            }
+            if j > 0 {
+                s += cy[c - nx];
+            }
+            if k > 0 {
+                s += cz[c - nx * ny];
+            }
+            diag[i + nx * j] += s;
+        }
+    }
+}
+
 /// A 7-point symmetric operator on a block of cells.
 #[derive(Debug, Clone)]
 pub struct Stencil {
@@ -149,24 +172,35 @@ impl Stencil {
     /// neighbours, summed as (+x + +y + +z) + −x + −y + −z: with the boundary
     /// terms already in `diag`, the operator's diagonal.
     pub fn add_couplings_to_diagonal(&mut self) {
-        let [nx, ny, nz] = self.dims;
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let c = i + nx * (j + ny * k);
-                    let mut s = self.cx[c] + self.cy[c] + self.cz[c];
-                    if i > 0 {
-                        s += self.cx[c - 1];
-                    }
-                    if j > 0 {
-                        s += self.cy[c - nx];
-                    }
-                    if k > 0 {
-                        s += self.cz[c - nx * ny];
-                    }
-                    self.diag[c] += s;
-                }
-            }
+        self.add_couplings_to_diagonal_on(false);
+    }
+
+    /// [`Stencil::add_couplings_to_diagonal`], its cell planes as rayon's
+    /// jobs when `parallel`: each plane's sums are the same either way.
+    pub(crate) fn add_couplings_to_diagonal_on(&mut self, parallel: bool) {
+        let [nx, ny, _] = self.dims;
+        let plane = nx * ny;
+        if plane == 0 {
+            return;
+        }
+        let Self {
+            dims,
+            cx,
+            cy,
+            cz,
+            diag,
+            ..
+        } = self;
+        let (dims, cx, cy, cz) = (*dims, &*cx, &*cy, &*cz);
+        let add = |k: usize, diag: &mut [f64]| couplings_into_plane(dims, [cx, cy, cz], k, diag);
+        if parallel {
+            diag.par_chunks_mut(plane)
+                .enumerate()
+                .for_each(|(k, d)| add(k, d));
+        } else {
+            diag.chunks_mut(plane)
+                .enumerate()
+                .for_each(|(k, d)| add(k, d));
         }
     }
 

@@ -3,6 +3,7 @@
 
 use faer::sparse::{SparseRowMat, SymbolicSparseRowMat};
 use mppic_grid::{BoundaryKind, BoundaryLayout, Grid, Side};
+use rayon::prelude::*;
 
 use crate::pressure::{
     dot, dot_chunk, for_chunks_mut, for_chunks_mut2, reduce_chunks_mut, team_for,
@@ -1045,43 +1046,87 @@ impl FluidSolver {
     }
 
     /// Face coefficients K_ζ/h of the 7-point pressure-correction operator.
+    /// Cell plane by cell plane (rayon's jobs on a grid of [`PAR_MIN`]
+    /// cells or more): each plane's coefficients come from the face nodes
+    /// whose cells lie in it, and each cell takes its boundary terms in the
+    /// order of a pass over the sets' nodes (x, y, then z, each in node
+    /// order), so the operator is the same bits on any path.
     fn assemble_pressure(&mut self, views: &[CouplingView<'_>; 3]) {
         let op = &mut self.pressure.op;
-        op.cx.fill(0.0);
-        op.cy.fill(0.0);
-        op.cz.fill(0.0);
-        op.diag.fill(0.0);
-        for a in 0..3 {
-            let set = &self.sets[a];
-            let cv = &views[a];
-            let inv_h = 1.0 / set.h;
-            for idx in 0..set.len() {
-                let coeff = match set.kind[idx] {
-                    NodeKind::Fixed => continue,
-                    NodeKind::Interior | NodeKind::Pressure => {
-                        let k = (set.area * set.open(idx) * set.theta[idx]
-                            + cv.flux_drag.at(idx) * inv_h)
-                            * set.d(idx)
-                            + cv.flux_pressure.at(idx) * inv_h;
-                        k * inv_h
-                    }
+        let [nx, ny, _] = op.dims;
+        let plane = nx * ny;
+        let parallel = op.len() >= PAR_MIN && rayon::current_num_threads() > 1;
+        let sets = &self.sets;
+        let fill = |k: usize, [cx, cy, cz, diag]: [&mut [f64]; 4]| {
+            for v in [&mut *cx, &mut *cy, &mut *cz, &mut *diag] {
+                v.fill(0.0);
+            }
+            let cells = k * plane..(k + 1) * plane;
+            for (a, (set, cv)) in sets.iter().zip(views).enumerate() {
+                // This plane's nodes of the set: one node plane of the x
+                // and y sets; the z set's planes k and k + 1, below and
+                // above it.
+                let [dx, dy, _] = set.dims;
+                let nodes = match a {
+                    2 => k * dx * dy..(k + 2) * dx * dy,
+                    _ => k * dx * dy..(k + 1) * dx * dy,
                 };
-                let [lo, up] = set.cells[idx];
-                let (lo, up) = (lo as usize, up as usize);
-                if set.kind[idx] == NodeKind::Interior {
-                    let c = match a {
-                        0 => &mut op.cx,
-                        1 => &mut op.cy,
-                        _ => &mut op.cz,
+                let inv_h = 1.0 / set.h;
+                for idx in nodes {
+                    let coeff = match set.kind[idx] {
+                        NodeKind::Fixed => continue,
+                        NodeKind::Interior | NodeKind::Pressure => {
+                            let conductance = (set.area * set.open(idx) * set.theta[idx]
+                                + cv.flux_drag.at(idx) * inv_h)
+                                * set.d(idx)
+                                + cv.flux_pressure.at(idx) * inv_h;
+                            conductance * inv_h
+                        }
                     };
-                    c[lo] = coeff;
-                } else {
-                    let cell = if lo != NO_CELL as usize { lo } else { up };
-                    op.diag[cell] += 2.0 * coeff;
+                    let [lo, up] = set.cells[idx];
+                    let (lo, up) = (lo as usize, up as usize);
+                    if set.kind[idx] == NodeKind::Interior {
+                        if cells.contains(&lo) {
+                            let c = match a {
+                                0 => &mut *cx,
+                                1 => &mut *cy,
+                                _ => &mut *cz,
+                            };
+                            c[lo - cells.start] = coeff;
+                        }
+                    } else {
+                        let cell = if lo != NO_CELL as usize { lo } else { up };
+                        if cells.contains(&cell) {
+                            diag[cell - cells.start] += 2.0 * coeff;
+                        }
+                    }
+                }
+            }
+        };
+        if plane > 0 {
+            let crate::Stencil {
+                cx, cy, cz, diag, ..
+            } = &mut *op;
+            if parallel {
+                cx.par_chunks_mut(plane)
+                    .zip(cy.par_chunks_mut(plane))
+                    .zip(cz.par_chunks_mut(plane))
+                    .zip(diag.par_chunks_mut(plane))
+                    .enumerate()
+                    .for_each(|(k, (((x, y), z), d))| fill(k, [x, y, z, d]));
+            } else {
+                for (k, (((x, y), z), d)) in cx
+                    .chunks_mut(plane)
+                    .zip(cy.chunks_mut(plane))
+                    .zip(cz.chunks_mut(plane))
+                    .zip(diag.chunks_mut(plane))
+                    .enumerate()
+                {
+                    fill(k, [x, y, z, d]);
                 }
             }
         }
-        op.add_couplings_to_diagonal();
+        op.add_couplings_to_diagonal_on(parallel);
         if self.pinned {
             // Dirichlet tie of the correction at cell 0: with a compatible
             // right-hand side (Σ = 0) it forces p'_0 = 0 exactly.

@@ -79,7 +79,8 @@ fn steps_allocate_nothing_once_grown() {
 
 fn closed_boxes_step_without_allocating() {
     // The quick start (stress, the predictor) and a coarse problem C, on one
-    // thread and on two; problem B's law and no stress, coarsened.
+    // thread and on two; problem B's law and no stress, coarsened, and on a
+    // grid large enough for the fluid's parallel passes.
     let quick = shipped("quickstart.ron");
     let mut settling = shipped("gravity-settling.ron");
     settling.domain.cells = [8, 8, 20];
@@ -89,7 +90,22 @@ fn closed_boxes_step_without_allocating() {
     for region in &mut mixing.initial {
         region.parcels /= 64;
     }
-    for (name, case) in [("quickstart", &quick), ("C", &settling), ("B", &mixing)] {
+    // A grid of 32,768 cells, the fluid crate's `PAR_MIN`: its passes (the
+    // divergences' plane groups, the pressure assembly's planes) run as
+    // rayon's jobs.
+    let mut large = shipped("rayleigh-taylor-a0.47.ron");
+    large.domain.cells = [32, 32, 32];
+    for region in &mut large.initial {
+        // B's four parcels per cell.
+        region.parcels /= 4;
+    }
+    let cases = [
+        ("quickstart", &quick),
+        ("C", &settling),
+        ("B", &mixing),
+        ("B on 32 × 32 × 32", &large),
+    ];
+    for (name, case) in cases {
         for threads in [1, 2] {
             let n = allocations(case, threads, 5, 10);
             assert_eq!(

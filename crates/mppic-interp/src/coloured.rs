@@ -85,9 +85,11 @@ struct RawTarget {
     zero_first: bool,
 }
 
-// SAFETY: the pointers are only written through `LayerSink::add`, which
-// checks that the node lies in the z-window of its layer; windows of layers
-// of one colour are disjoint, and colours run one after another.
+// SAFETY: the pointers are only written through the `LayerSink` of a layer,
+// which checks that the node lies in the z-window of its layer, and by a
+// first-colour layer zeroing its own window before its parcels add into it;
+// windows of layers of one colour are disjoint, and colours run one after
+// another.
 unsafe impl Send for RawTarget {}
 unsafe impl Sync for RawTarget {}
 

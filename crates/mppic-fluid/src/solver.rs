@@ -1073,32 +1073,40 @@ impl FluidSolver {
                 };
                 let inv_h = 1.0 / set.h;
                 for idx in nodes {
-                    let coeff = match set.kind[idx] {
-                        NodeKind::Fixed => continue,
-                        NodeKind::Interior | NodeKind::Pressure => {
-                            let conductance = (set.area * set.open(idx) * set.theta[idx]
-                                + cv.flux_drag.at(idx) * inv_h)
-                                * set.d(idx)
-                                + cv.flux_pressure.at(idx) * inv_h;
-                            conductance * inv_h
-                        }
-                    };
+                    let kind = set.kind[idx];
+                    if kind == NodeKind::Fixed {
+                        continue;
+                    }
+                    // The cell this node writes: an interior node its
+                    // coupling of the cell below, a boundary node its
+                    // cell's diagonal. The z nodes of this plane's lower
+                    // face belong to the plane below: skipped before any
+                    // arithmetic.
                     let [lo, up] = set.cells[idx];
                     let (lo, up) = (lo as usize, up as usize);
-                    if set.kind[idx] == NodeKind::Interior {
-                        if cells.contains(&lo) {
-                            let c = match a {
-                                0 => &mut *cx,
-                                1 => &mut *cy,
-                                _ => &mut *cz,
-                            };
-                            c[lo - cells.start] = coeff;
-                        }
+                    let interior = kind == NodeKind::Interior;
+                    let cell = if interior || lo != NO_CELL as usize {
+                        lo
                     } else {
-                        let cell = if lo != NO_CELL as usize { lo } else { up };
-                        if cells.contains(&cell) {
-                            diag[cell - cells.start] += 2.0 * coeff;
-                        }
+                        up
+                    };
+                    if !cells.contains(&cell) {
+                        continue;
+                    }
+                    let conductance = (set.area * set.open(idx) * set.theta[idx]
+                        + cv.flux_drag.at(idx) * inv_h)
+                        * set.d(idx)
+                        + cv.flux_pressure.at(idx) * inv_h;
+                    let coeff = conductance * inv_h;
+                    if interior {
+                        let c = match a {
+                            0 => &mut *cx,
+                            1 => &mut *cy,
+                            _ => &mut *cz,
+                        };
+                        c[cell - cells.start] = coeff;
+                    } else {
+                        diag[cell - cells.start] += 2.0 * coeff;
                     }
                 }
             }

@@ -138,15 +138,33 @@ impl<const N: usize> LayerSink<'_, N> {
         unsafe { *t.ptr.add(index) += value }
     }
 
-    /// Whether z-node layers `z_lo..=z_hi` lie in the layer window of
-    /// `target` (`k − 1 ..= k + 1`) and inside the target.
+    /// Whether nodes `first..=last` of `target`, of `width` values each,
+    /// lie in the layer window of `target` (`k − 1 ..= k + 1`) and inside
+    /// the target.
     #[inline(always)]
-    fn stencil_in_window(&self, target: usize, z_lo: u32, z_hi: u32) -> bool {
+    fn nodes_in_window(&self, target: usize, width: usize, first: usize, last: usize) -> bool {
         let t = self.targets[target];
         let w = &self.window[target];
-        let first = z_lo as usize * t.layer_stride;
-        let last = (z_hi as usize + 1) * t.layer_stride;
-        first >= w.start && last <= w.end && last <= t.len
+        let (first, end) = (first * width, (last + 1) * width);
+        first >= w.start && end <= w.end && end <= t.len
+    }
+
+    /// The first and last node of the parcel's support in `set`.
+    #[inline(always)]
+    fn support(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil) -> (usize, usize) {
+        let [dx, dy, dz] = interp.node_steps(set);
+        let first = st.first[set.index()] as usize;
+        (first, first + dx + dy + dz)
+    }
+
+    /// The first and last of the parcel's flux nodes on the face set
+    /// normal to `axis`.
+    #[inline(always)]
+    fn flux_support(interp: &Interpolator, axis: Axis, st: &ParcelStencil) -> (usize, usize) {
+        let steps = interp.node_steps(OperatorSet::Face(axis));
+        let [b, c] = axis.others().map(|x| x.index());
+        let first = st.flux_first[axis.index()] as usize;
+        (first, first + steps[b] + steps[c])
     }
 
     /// Add `value · S_ζ` to the support of the parcel in `set` (Eq. 17/47).
@@ -172,9 +190,9 @@ impl<const N: usize> LayerSink<'_, N> {
             w.add_scaled(ptr.add(n), value)
         });
         if !paired {
-            let z = st.axes(set)[2];
+            let (first, last) = Self::support(interp, set, st);
             assert!(
-                self.stencil_in_window(target, z.lo, z.hi),
+                self.nodes_in_window(target, 1, first, last),
                 "scatter outside the layer window: parcels are not grouped by cell layer"
             );
             // SAFETY: every node of the stencil lies in this layer's window
@@ -195,9 +213,9 @@ impl<const N: usize> LayerSink<'_, N> {
         st: &ParcelStencil,
         values: [f64; W],
     ) {
-        let z = st.axes(set)[2];
+        let (first, last) = Self::support(interp, set, st);
         assert!(
-            self.stencil_in_window(target, z.lo, z.hi),
+            self.nodes_in_window(target, W, first, last),
             "scatter outside the layer window: parcels are not grouped by cell layer"
         );
         let ptr = self.targets[target].ptr;
@@ -223,13 +241,9 @@ impl<const N: usize> LayerSink<'_, N> {
         weights: &FluxWeights,
         values: [f64; W],
     ) {
-        let (z_lo, z_hi) = if axis == Axis::Z {
-            (st.nearest_face[2], st.nearest_face[2])
-        } else {
-            (st.centre[2].lo, st.centre[2].hi)
-        };
+        let (first, last) = Self::flux_support(interp, axis, st);
         assert!(
-            self.stencil_in_window(target, z_lo, z_hi),
+            self.nodes_in_window(target, W, first, last),
             "scatter outside the layer window: parcels are not grouped by cell layer"
         );
         let ptr = self.targets[target].ptr;
@@ -255,13 +269,9 @@ impl<const N: usize> LayerSink<'_, N> {
         weights: &FluxWeights,
         value: f64,
     ) {
-        let (z_lo, z_hi) = if axis == Axis::Z {
-            (st.nearest_face[2], st.nearest_face[2])
-        } else {
-            (st.centre[2].lo, st.centre[2].hi)
-        };
+        let (first, last) = Self::flux_support(interp, axis, st);
         assert!(
-            self.stencil_in_window(target, z_lo, z_hi),
+            self.nodes_in_window(target, 1, first, last),
             "scatter outside the layer window: parcels are not grouped by cell layer"
         );
         let ptr = self.targets[target].ptr;

@@ -18,36 +18,35 @@ use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
 #[inline(always)]
 pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field: &[f64]) -> f64 {
     let [sx, sy, sz] = st.axes(set);
-    let d = interp.dims(set);
-    let (nx, nxy) = (d[0], d[0] * d[1]);
-    if sx.hi == sx.lo + 1 {
-        let last = sz.hi as usize * nxy + sy.hi as usize * nx + sx.hi as usize;
-        assert!(
-            last < field.len() && sy.hi >= sy.lo && sz.hi >= sz.lo,
-            "gather: the support leaves the field (a stencil of another grid?)"
-        );
+    let [dx, dy, dz] = interp.node_steps(set);
+    let first = st.first[set.index()] as usize;
+    // Every node of the support is `first` plus some of the steps, so at
+    // or below `last`.
+    let last = first + dx + dy + dz;
+    assert!(
+        last < field.len(),
+        "gather: the support leaves the field (a stencil of another grid?)"
+    );
+    let ptr = field.as_ptr();
+    if dx == 1 {
         let wx = RowWeights::new(sx.w_lo, sx.w_hi);
-        let ptr = field.as_ptr();
-        // SAFETY: `hi ≥ lo` on every axis, so every node of the rows is at
-        // or below `last`, which is inside `field`.
-        let row = |ky: u32, kz: u32| unsafe {
-            ptr.add(ky as usize * nx + kz as usize * nxy + sx.lo as usize)
+        // SAFETY: every node of the rows is at or below `last`, which is
+        // inside `field`.
+        let rows = unsafe {
+            [
+                ptr.add(first),
+                ptr.add(first + dy),
+                ptr.add(first + dz),
+                ptr.add(first + dy + dz),
+            ]
         };
-        let rows = [
-            row(sy.lo, sz.lo),
-            row(sy.hi, sz.lo),
-            row(sy.lo, sz.hi),
-            row(sy.hi, sz.hi),
-        ];
         // SAFETY: as above.
         return unsafe { wx.trilinear(rows, (sy.w_lo, sy.w_hi), (sz.w_lo, sz.w_hi)) };
     }
-    let row = |ky: u32, kz: u32| {
-        let base = ky as usize * nx + kz as usize * nxy;
-        sx.w_lo * field[base + sx.lo as usize] + sx.w_hi * field[base + sx.hi as usize]
-    };
-    sz.w_lo * (sy.w_lo * row(sy.lo, sz.lo) + sy.w_hi * row(sy.hi, sz.lo))
-        + sz.w_hi * (sy.w_lo * row(sy.lo, sz.hi) + sy.w_hi * row(sy.hi, sz.hi))
+    // SAFETY: as above.
+    let row = |r: usize| unsafe { sx.w_lo * *ptr.add(r) + sx.w_hi * *ptr.add(r + dx) };
+    sz.w_lo * (sy.w_lo * row(first) + sy.w_hi * row(first + dy))
+        + sz.w_hi * (sy.w_lo * row(first + dz) + sy.w_hi * row(first + dy + dz))
 }
 
 /// [`gather`] of several fields of one set at one parcel: the stencil's
@@ -66,32 +65,26 @@ pub fn gather_many<const K: usize>(
     fields: [&[f64]; K],
 ) -> [f64; K] {
     let [sx, sy, sz] = st.axes(set);
+    let [dx, dy, dz] = interp.node_steps(set);
     // Plain loops, not `map`: an array's `map` is not always inlined (into
     // a caller compiled for other instructions, say), and then each field
     // is a call.
     let mut out = [0.0; K];
-    if sx.hi != sx.lo + 1 {
+    if dx != 1 {
         for (o, f) in out.iter_mut().zip(fields) {
             *o = gather(interp, set, st, f);
         }
         return out;
     }
-    let d = interp.dims(set);
-    let (nx, nxy) = (d[0], d[0] * d[1]);
-    let last = sz.hi as usize * nxy + sy.hi as usize * nx + sx.hi as usize;
+    let first = st.first[set.index()] as usize;
+    let last = first + 1 + dy + dz;
     let shortest = fields.iter().map(|f| f.len()).min().unwrap_or(usize::MAX);
     assert!(
-        last < shortest && sy.hi >= sy.lo && sz.hi >= sz.lo,
+        last < shortest,
         "gather: the support leaves the field (a stencil of another grid?)"
     );
     let wx = RowWeights::new(sx.w_lo, sx.w_hi);
-    let row_start = |ky: u32, kz: u32| ky as usize * nx + kz as usize * nxy + sx.lo as usize;
-    let rows = [
-        row_start(sy.lo, sz.lo),
-        row_start(sy.hi, sz.lo),
-        row_start(sy.lo, sz.hi),
-        row_start(sy.hi, sz.hi),
-    ];
+    let rows = [first, first + dy, first + dz, first + dy + dz];
     for (o, field) in out.iter_mut().zip(fields) {
         let ptr = field.as_ptr();
         // SAFETY: every row's two nodes are at or below `last`, which is
@@ -122,14 +115,14 @@ pub fn for_each_node(
     mut visit: impl FnMut(usize, f64),
 ) {
     let [sx, sy, sz] = st.axes(set);
-    let d = interp.dims(set);
-    let (nx, nxy) = (d[0], d[0] * d[1]);
-    for (kz, wz) in [(sz.lo, sz.w_lo), (sz.hi, sz.w_hi)] {
-        for (ky, wy) in [(sy.lo, sy.w_lo), (sy.hi, sy.w_hi)] {
+    let [dx, dy, dz] = interp.node_steps(set);
+    let first = st.first[set.index()] as usize;
+    for (oz, wz) in [(0, sz.w_lo), (dz, sz.w_hi)] {
+        for (oy, wy) in [(0, sy.w_lo), (dy, sy.w_hi)] {
             let wyz = wy * wz;
-            let base = ky as usize * nx + kz as usize * nxy;
-            visit(base + sx.lo as usize, sx.w_lo * wyz);
-            visit(base + sx.hi as usize, sx.w_hi * wyz);
+            let base = first + oy + oz;
+            visit(base, sx.w_lo * wyz);
+            visit(base + dx, sx.w_hi * wyz);
         }
     }
 }
@@ -176,22 +169,20 @@ pub(crate) fn for_each_row(
     mut visit: impl FnMut(usize, RowWeights),
 ) -> bool {
     let [sx, sy, sz] = st.axes(set);
-    if sx.hi != sx.lo + 1 {
+    let [dx, dy, dz] = interp.node_steps(set);
+    if dx != 1 {
         return false;
     }
-    let d = interp.dims(set);
-    let (nx, nxy) = (d[0], d[0] * d[1]);
-    let first = sz.lo as usize * nxy + sy.lo as usize * nx + sx.lo as usize;
-    let last = sz.hi as usize * nxy + sy.hi as usize * nx + sx.hi as usize;
+    let first = st.first[set.index()] as usize;
+    let last = first + 1 + dy + dz;
     assert!(
-        first >= allowed.start && last < allowed.end && sy.hi >= sy.lo && sz.hi >= sz.lo,
+        first >= allowed.start && last < allowed.end,
         "scatter outside the allowed nodes: a stencil of another grid, or parcels not grouped by cell layer"
     );
     let wx = RowWeights::new(sx.w_lo, sx.w_hi);
-    for (kz, wz) in [(sz.lo, sz.w_lo), (sz.hi, sz.w_hi)] {
-        for (ky, wy) in [(sy.lo, sy.w_lo), (sy.hi, sy.w_hi)] {
-            let base = ky as usize * nx + kz as usize * nxy;
-            visit(base + sx.lo as usize, wx.scaled(wy * wz));
+    for (oz, wz) in [(0, sz.w_lo), (dz, sz.w_hi)] {
+        for (oy, wy) in [(0, sy.w_lo), (dy, sy.w_hi)] {
+            visit(first + oy + oz, wx.scaled(wy * wz));
         }
     }
     true
@@ -255,18 +246,13 @@ pub fn for_each_flux_node(
     st: &ParcelStencil,
     mut visit: impl FnMut(usize, f64),
 ) {
-    let d = interp.dims(OperatorSet::Face(axis));
-    let strides = [1, d[0], d[0] * d[1]];
-    let a = axis.index();
+    let steps = interp.node_steps(OperatorSet::Face(axis));
     let [b, c] = axis.others().map(|x| x.index());
-    let base_a = st.nearest_face[a] as usize * strides[a];
+    let first = st.flux_first[axis.index()] as usize;
     let (sb, sc) = (st.centre[b], st.centre[c]);
-    for (kc, wc) in [(sc.lo, sc.w_lo), (sc.hi, sc.w_hi)] {
-        for (kb, wb) in [(sb.lo, sb.w_lo), (sb.hi, sb.w_hi)] {
-            visit(
-                base_a + kb as usize * strides[b] + kc as usize * strides[c],
-                wb * wc,
-            );
+    for (oc, wc) in [(0, sc.w_lo), (steps[c], sc.w_hi)] {
+        for (ob, wb) in [(0, sb.w_lo), (steps[b], sb.w_hi)] {
+            visit(first + ob + oc, wb * wc);
         }
     }
 }

@@ -25,6 +25,16 @@ impl OperatorSet {
         OperatorSet::Face(Axis::Z),
     ];
 
+    /// The set's place in [`OperatorSet::ALL`]: 0 for the cell centres,
+    /// 1 + the axis for a face set (the index of [`ParcelStencil::first`]).
+    #[inline(always)]
+    pub const fn index(self) -> usize {
+        match self {
+            OperatorSet::Cell => 0,
+            OperatorSet::Face(a) => 1 + a.index(),
+        }
+    }
+
     /// Node counts of this set on `grid`.
     pub fn dims(self, grid: &Grid) -> [usize; 3] {
         let mut d = grid.cells();
@@ -37,8 +47,11 @@ impl OperatorSet {
 
 /// Everything the operators need to know about one parcel position: the
 /// centre and face directional operators along each axis and the nearest
-/// face along each axis (the top-hat support). Computed once per parcel and
-/// reused for every gather and scatter of that parcel.
+/// face along each axis (the top-hat support), and where each set's support
+/// starts in that set's node array. Computed once per parcel and reused for
+/// every gather and scatter of that parcel; built by [`Interpolator`], whose
+/// [`Interpolator::node_steps`] lead from a support's first node to the
+/// others.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParcelStencil {
     /// Centre-node operator along x, y, z.
@@ -49,6 +62,14 @@ pub struct ParcelStencil {
     pub nearest_face: [u32; 3],
     /// The cell containing the parcel, `[i, j, k]`.
     pub cell: [u32; 3],
+    /// Per set, in [`OperatorSet::ALL`]'s order, the linear index of the
+    /// support's first node (the `lo` node along every axis of
+    /// [`ParcelStencil::axes`]) in that set's node array, x fastest.
+    pub first: [u32; 4],
+    /// Per face set (normal to x, y, z), the linear index of the first
+    /// top-hat flux node: the nearest face along that axis, the centre
+    /// operators' `lo` nodes across it.
+    pub flux_first: [u32; 3],
 }
 
 impl ParcelStencil {
@@ -73,6 +94,10 @@ impl ParcelStencil {
 pub struct StencilBlock {
     /// x, y and z.
     pub axes: [AxisLanes; 3],
+    /// [`ParcelStencil::first`] per set, each lane's.
+    pub first: [[u32; STENCIL_LANES]; 4],
+    /// [`ParcelStencil::flux_first`] per face set, each lane's.
+    pub flux_first: [[u32; STENCIL_LANES]; 3],
 }
 
 impl StencilBlock {
@@ -88,8 +113,28 @@ impl StencilBlock {
             face: [fx, fy, fz],
             nearest_face: [nx, ny, nz],
             cell: [kx, ky, kz],
+            // Indexed in place: `map` copied each lane array to the stack
+            // to index the copy.
+            first: [
+                self.first[0][l],
+                self.first[1][l],
+                self.first[2][l],
+                self.first[3][l],
+            ],
+            flux_first: [
+                self.flux_first[0][l],
+                self.flux_first[1][l],
+                self.flux_first[2][l],
+            ],
         }
     }
+}
+
+/// The linear index of node `ijk` with node `strides` (1, nx, nx·ny). Node
+/// indices fit a `u32` (`Grid::MAX_NODES`), and so does every sum here.
+#[inline(always)]
+fn linear(strides: [u32; 3], ijk: [u32; 3]) -> u32 {
+    ijk[0] + strides[1] * ijk[1] + strides[2] * ijk[2]
 }
 
 /// The operators on one grid: builds [`ParcelStencil`]s and knows the node
@@ -98,6 +143,11 @@ impl StencilBlock {
 pub struct Interpolator {
     axes: [AxisMap; 3],
     cells: [usize; 3],
+    /// Per set, node strides along x, y, z: 1, nx, nx·ny of its node counts.
+    strides: [[u32; 3]; 4],
+    /// Per set, the index steps from a support's `lo` node to its `hi`
+    /// node along x, y, z ([`Interpolator::node_steps`]).
+    steps: [[usize; 3]; 4],
 }
 
 impl Interpolator {
@@ -106,10 +156,61 @@ impl Interpolator {
         let o = grid.origin();
         let h = grid.spacing();
         let n = grid.cells();
+        let mut strides = [[0u32; 3]; 4];
+        let mut steps = [[0usize; 3]; 4];
+        for set in OperatorSet::ALL {
+            let d = set.dims(grid);
+            let s = [1, d[0], d[0] * d[1]];
+            for a in 0..3 {
+                // The face operator's hi node is always lo + 1; the centre
+                // operator's too, except on an axis of one cell.
+                let face = set == OperatorSet::Face(Axis::ALL[a]);
+                let apart = usize::from(face || n[a] > 1);
+                strides[set.index()][a] = s[a] as u32;
+                steps[set.index()][a] = apart * s[a];
+            }
+        }
         Self {
             axes: [0, 1, 2].map(|a| AxisMap::new(o[a], h[a], n[a])),
             cells: n,
+            strides,
+            steps,
         }
+    }
+
+    /// The index steps, in `set`'s node array, from a stencil's first node
+    /// ([`ParcelStencil::first`]) to its upper node along x, y and z: 1,
+    /// nx and nx·ny of the set's node counts, or 0 along an axis of one
+    /// cell where the centre operator has a single node. Node
+    /// `first + a·x + b·y + c·z` (a, b, c ∈ {0, 1}) is the support's node
+    /// of `hi` along each axis where the factor is 1. The flux nodes of a
+    /// face set step across its axis likewise, from
+    /// [`ParcelStencil::flux_first`].
+    #[inline(always)]
+    pub fn node_steps(&self, set: OperatorSet) -> [usize; 3] {
+        self.steps[set.index()]
+    }
+
+    /// [`ParcelStencil::first`] and [`ParcelStencil::flux_first`] from the
+    /// centre operators' `lo` nodes, the cell and the nearest face along
+    /// each axis.
+    #[inline(always)]
+    fn firsts(&self, centre: [u32; 3], cell: [u32; 3], nearest: [u32; 3]) -> ([u32; 4], [u32; 3]) {
+        let s = &self.strides;
+        let [c0, c1, c2] = centre;
+        (
+            [
+                linear(s[0], centre),
+                linear(s[1], [cell[0], c1, c2]),
+                linear(s[2], [c0, cell[1], c2]),
+                linear(s[3], [c0, c1, cell[2]]),
+            ],
+            [
+                linear(s[1], [nearest[0], c1, c2]),
+                linear(s[2], [c0, nearest[1], c2]),
+                linear(s[3], [c0, c1, nearest[2]]),
+            ],
+        )
     }
 
     /// The directional map along `axis`.
@@ -141,11 +242,14 @@ impl Interpolator {
         let (cx, fx, nx, kx) = self.axes[0].all(p[0]);
         let (cy, fy, ny, ky) = self.axes[1].all(p[1]);
         let (cz, fz, nz, kz) = self.axes[2].all(p[2]);
+        let (first, flux_first) = self.firsts([cx.lo, cy.lo, cz.lo], [kx, ky, kz], [nx, ny, nz]);
         ParcelStencil {
             centre: [cx, cy, cz],
             face: [fx, fy, fz],
             nearest_face: [nx, ny, nz],
             cell: [kx, ky, kz],
+            first,
+            flux_first,
         }
     }
 
@@ -176,6 +280,26 @@ impl Interpolator {
         self.axes[0].all_lanes(&coordinates[0], x);
         self.axes[1].all_lanes(&coordinates[1], y);
         self.axes[2].all_lanes(&coordinates[2], z);
+        // Each set's sums over all the lanes at once, as packed integer
+        // instructions ([`Interpolator::firsts`] lane by lane).
+        let [x, y, z] = &block.axes;
+        let s = &self.strides;
+        let lanes =
+            |out: &mut [u32; STENCIL_LANES], strides: [u32; 3], ijk: [&[u32; STENCIL_LANES]; 3]| {
+                for (l, o) in out.iter_mut().enumerate() {
+                    *o = linear(strides, [ijk[0][l], ijk[1][l], ijk[2][l]]);
+                }
+            };
+        let (cx, cy, cz) = (&x.centre_lo, &y.centre_lo, &z.centre_lo);
+        let [first_c, first_x, first_y, first_z] = &mut block.first;
+        lanes(first_c, s[0], [cx, cy, cz]);
+        lanes(first_x, s[1], [&x.cell, cy, cz]);
+        lanes(first_y, s[2], [cx, &y.cell, cz]);
+        lanes(first_z, s[3], [cx, cy, &z.cell]);
+        let [flux_x, flux_y, flux_z] = &mut block.flux_first;
+        lanes(flux_x, s[1], [&x.nearest_face, cy, cz]);
+        lanes(flux_y, s[2], [cx, &y.nearest_face, cz]);
+        lanes(flux_z, s[3], [cx, cy, &z.nearest_face]);
     }
 
     /// `f(n, stencil of positions[n])` for every `n` of `range` in order,
@@ -216,20 +340,12 @@ impl Interpolator {
     /// in their second copy.
     #[inline]
     pub fn nodes(&self, set: OperatorSet, st: &ParcelStencil) -> [(usize, f64); 8] {
-        let [sx, sy, sz] = st.axes(set);
-        let d = self.dims(set);
-        let (nx, nxy) = (d[0], d[0] * d[1]);
         let mut out = [(0usize, 0.0f64); 8];
         let mut n = 0;
-        for (kz, wz) in [(sz.lo, sz.w_lo), (sz.hi, sz.w_hi)] {
-            for (ky, wy) in [(sy.lo, sy.w_lo), (sy.hi, sy.w_hi)] {
-                let base = ky as usize * nx + kz as usize * nxy;
-                let wyz = wy * wz;
-                out[n] = (base + sx.lo as usize, sx.w_lo * wyz);
-                out[n + 1] = (base + sx.hi as usize, sx.w_hi * wyz);
-                n += 2;
-            }
-        }
+        crate::scatter::for_each_node(self, set, st, |node, w| {
+            out[n] = (node, w);
+            n += 1;
+        });
         out
     }
 }
@@ -257,6 +373,38 @@ mod tests {
             DVec3::new(f64::INFINITY, f64::NEG_INFINITY, lo.z),
         ]);
         out
+    }
+
+    #[test]
+    fn first_nodes_and_steps_index_every_node_of_the_support() {
+        for cells in [[1, 2, 7], [5, 1, 3], [4, 6, 1], [3, 4, 5]] {
+            let grid = Grid::new(cells, [0.1, 0.03, 0.07], [-0.2, 0.1, 0.0]).unwrap();
+            let interp = Interpolator::new(&grid);
+            let p = positions(&grid);
+            interp.for_each_stencil(&p, 0..p.len(), |_, st| {
+                for set in OperatorSet::ALL {
+                    let d = interp.dims(set);
+                    let index = |i: u32, j: u32, k: u32| {
+                        i as usize + d[0] * (j as usize + d[1] * k as usize)
+                    };
+                    let [sx, sy, sz] = st.axes(set);
+                    let [dx, dy, dz] = interp.node_steps(set);
+                    let first = st.first[set.index()] as usize;
+                    assert_eq!(first, index(sx.lo, sy.lo, sz.lo), "{set:?}");
+                    assert_eq!(first + dx, index(sx.hi, sy.lo, sz.lo), "{set:?}");
+                    assert_eq!(first + dy, index(sx.lo, sy.hi, sz.lo), "{set:?}");
+                    assert_eq!(first + dz, index(sx.lo, sy.lo, sz.hi), "{set:?}");
+                    assert_eq!(first + dx + dy + dz, index(sx.hi, sy.hi, sz.hi));
+                }
+                for axis in Axis::ALL {
+                    let d = interp.dims(OperatorSet::Face(axis));
+                    let mut ijk = st.centre.map(|c| c.lo as usize);
+                    ijk[axis.index()] = st.nearest_face[axis.index()] as usize;
+                    let n = ijk[0] + d[0] * (ijk[1] + d[1] * ijk[2]);
+                    assert_eq!(st.flux_first[axis.index()] as usize, n, "{axis:?}");
+                }
+            });
+        }
     }
 
     #[test]

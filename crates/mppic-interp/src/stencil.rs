@@ -188,7 +188,15 @@ impl Interpolator {
     /// [`ParcelStencil::flux_first`].
     #[inline(always)]
     pub fn node_steps(&self, set: OperatorSet) -> [usize; 3] {
-        self.steps[set.index()]
+        let mut steps = self.steps[set.index()];
+        if set == OperatorSet::Face(Axis::X) {
+            // The face operator always has two nodes, so along x a step of
+            // 1: known here without a load, and for a constant `set` the
+            // paired-row test of the x-face set's gathers and scatters
+            // folds away.
+            steps[0] = 1;
+        }
+        steps
     }
 
     /// [`ParcelStencil::first`] and [`ParcelStencil::flux_first`] from the

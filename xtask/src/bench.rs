@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use mppic_core::{CaseFile, Simulation, StageTimes};
+use mppic_core::{CaseFile, Simulation, SimulationError, StageTimes, StepDiagnostics};
 
 use crate::verify::load;
 
@@ -81,7 +81,7 @@ pub fn run_case(
     let mut iterations = Iterations::default();
     let started = Instant::now();
     for _ in 0..steps {
-        let d = step(&mut sim)?;
+        let d = timed_step(&mut sim).map_err(|e| format!("{problem}: {e}"))?;
         add(&mut stages, &d.stages);
         each_step.push((d.stages.named().map(|(_, t)| t), d.wall_seconds));
         parcels += d.parcels as f64;
@@ -110,6 +110,13 @@ pub fn run_case(
         threads: rayon::current_num_threads(),
         iterations,
     })
+}
+
+/// One timed step: its own function, never inlined, so that
+/// `bench --instructions` can count in it alone (`crate::instructions`).
+#[inline(never)]
+pub fn timed_step(sim: &mut Simulation) -> Result<StepDiagnostics, SimulationError> {
+    sim.step()
 }
 
 /// The median of `values` (the mean of the middle two of an even count).

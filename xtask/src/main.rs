@@ -4,6 +4,8 @@
 //!   against their references (BENCHMARKS.md); exits non-zero on a failure.
 
 mod bench;
+mod debian;
+mod instructions;
 mod jobs;
 mod metrics;
 mod openfoam;
@@ -80,6 +82,13 @@ enum Command {
         #[arg(long, default_value_t = 50, requires = "case",
               value_parser = clap::value_parser!(u64).range(1..))]
         steps: u64,
+        /// With `--case`: count the timed steps' instructions under
+        /// callgrind (valgrind; installed from Debian if missing and run as
+        /// root) on one thread instead of timing them, per stage and per
+        /// parcel-step: a measure that does not move with the machine's
+        /// load. About 50 times slower: use few steps (`--warm 0 --steps 2`).
+        #[arg(long, requires = "case")]
+        instructions: bool,
         /// Also run problem C in OpenFOAM's MPPICFoam (one core) for the same
         /// steps and print the ratio (installs the Debian package if missing
         /// and run as root).
@@ -132,6 +141,14 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         }
+        Command::Bench {
+            case: Some(case),
+            warm,
+            from,
+            steps,
+            instructions: true,
+            ..
+        } => instructions::count(&case, from.as_deref(), warm, steps),
         Command::Bench {
             threads,
             case: Some(case),

@@ -81,28 +81,9 @@ pub fn run(case: &CaseFile, steps: u64, dir: &Path) -> Result<FoamRun, String> {
 /// MPPICFoam on this machine, or a message saying how to get it. Installs
 /// the Debian package when run as root and it is missing.
 fn ensure_installed() -> Result<(), String> {
-    let have = || Path::new(FOAM_BASHRC).exists() && Path::new("/usr/bin/MPPICFoam").exists();
-    if have() {
-        return Ok(());
-    }
-    let root = Command::new("id")
-        .arg("-u")
-        .output()
-        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
-    if !root {
-        return Err("MPPICFoam is not installed: run `apt-get install openfoam` as root".into());
-    }
-    eprintln!("installing the Debian package openfoam (MPPICFoam) …");
-    let status = Command::new("apt-get")
-        .args(["install", "-y", "-qq", "openfoam"])
-        .env("DEBIAN_FRONTEND", "noninteractive")
-        .status()
-        .map_err(|e| format!("apt-get: {e}"))?;
-    if status.success() && have() {
-        Ok(())
-    } else {
-        Err("`apt-get install openfoam` did not provide MPPICFoam".into())
-    }
+    crate::debian::ensure_package("openfoam", "MPPICFoam", || {
+        Path::new(FOAM_BASHRC).exists() && Path::new("/usr/bin/MPPICFoam").exists()
+    })
 }
 
 /// The longest an OpenFOAM application may run (s) before it is stopped.

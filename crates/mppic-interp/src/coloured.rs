@@ -149,24 +149,6 @@ impl<const N: usize> LayerSink<'_, N> {
         first >= w.start && end <= w.end && end <= t.len
     }
 
-    /// The first and last node of the parcel's support in `set`.
-    #[inline(always)]
-    fn support(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil) -> (usize, usize) {
-        let [dx, dy, dz] = interp.node_steps(set);
-        let first = st.first[set.index()] as usize;
-        (first, first + dx + dy + dz)
-    }
-
-    /// The first and last of the parcel's flux nodes on the face set
-    /// normal to `axis`.
-    #[inline(always)]
-    fn flux_support(interp: &Interpolator, axis: Axis, st: &ParcelStencil) -> (usize, usize) {
-        let steps = interp.node_steps(OperatorSet::Face(axis));
-        let [b, c] = axis.others().map(|x| x.index());
-        let first = st.flux_first[axis.index()] as usize;
-        (first, first + steps[b] + steps[c])
-    }
-
     /// Add `value · S_ζ` to the support of the parcel in `set` (Eq. 17/47).
     ///
     /// # Panics
@@ -190,7 +172,7 @@ impl<const N: usize> LayerSink<'_, N> {
             w.add_scaled(ptr.add(n), value)
         });
         if !paired {
-            let (first, last) = Self::support(interp, set, st);
+            let (first, last) = interp.support(set, st);
             assert!(
                 self.nodes_in_window(target, 1, first, last),
                 "scatter outside the layer window: parcels are not grouped by cell layer"
@@ -213,7 +195,7 @@ impl<const N: usize> LayerSink<'_, N> {
         st: &ParcelStencil,
         values: [f64; W],
     ) {
-        let (first, last) = Self::support(interp, set, st);
+        let (first, last) = interp.support(set, st);
         assert!(
             self.nodes_in_window(target, W, first, last),
             "scatter outside the layer window: parcels are not grouped by cell layer"
@@ -241,7 +223,7 @@ impl<const N: usize> LayerSink<'_, N> {
         weights: &FluxWeights,
         values: [f64; W],
     ) {
-        let (first, last) = Self::flux_support(interp, axis, st);
+        let (first, last) = interp.flux_support(axis, st);
         assert!(
             self.nodes_in_window(target, W, first, last),
             "scatter outside the layer window: parcels are not grouped by cell layer"
@@ -269,7 +251,7 @@ impl<const N: usize> LayerSink<'_, N> {
         weights: &FluxWeights,
         value: f64,
     ) {
-        let (first, last) = Self::flux_support(interp, axis, st);
+        let (first, last) = interp.flux_support(axis, st);
         assert!(
             self.nodes_in_window(target, 1, first, last),
             "scatter outside the layer window: parcels are not grouped by cell layer"

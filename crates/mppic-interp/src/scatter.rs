@@ -19,10 +19,7 @@ use crate::stencil::{Interpolator, OperatorSet, ParcelStencil};
 pub fn gather(interp: &Interpolator, set: OperatorSet, st: &ParcelStencil, field: &[f64]) -> f64 {
     let [sx, sy, sz] = st.axes(set);
     let [dx, dy, dz] = interp.node_steps(set);
-    let first = st.first[set.index()] as usize;
-    // Every node of the support is `first` plus some of the steps, so at
-    // or below `last`.
-    let last = first + dx + dy + dz;
+    let (first, last) = interp.support(set, st);
     assert!(
         last < field.len(),
         "gather: the support leaves the field (a stencil of another grid?)"
@@ -76,8 +73,7 @@ pub fn gather_many<const K: usize>(
         }
         return out;
     }
-    let first = st.first[set.index()] as usize;
-    let last = first + 1 + dy + dz;
+    let (first, last) = interp.support(set, st);
     let shortest = fields.iter().map(|f| f.len()).min().unwrap_or(usize::MAX);
     assert!(
         last < shortest,
@@ -173,8 +169,7 @@ pub(crate) fn for_each_row(
     if dx != 1 {
         return false;
     }
-    let first = st.first[set.index()] as usize;
-    let last = first + 1 + dy + dz;
+    let (first, last) = interp.support(set, st);
     assert!(
         first >= allowed.start && last < allowed.end,
         "scatter outside the allowed nodes: a stencil of another grid, or parcels not grouped by cell layer"

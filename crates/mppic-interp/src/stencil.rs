@@ -199,6 +199,26 @@ impl Interpolator {
         steps
     }
 
+    /// The first and the last node of a stencil's support in `set`: every
+    /// node of it is the first plus some of [`Interpolator::node_steps`],
+    /// so all lie between the two.
+    #[inline(always)]
+    pub fn support(&self, set: OperatorSet, st: &ParcelStencil) -> (usize, usize) {
+        let [dx, dy, dz] = self.node_steps(set);
+        let first = st.first[set.index()] as usize;
+        (first, first + dx + dy + dz)
+    }
+
+    /// The first and the last of a stencil's top-hat flux nodes on the face
+    /// set normal to `axis` (see [`Interpolator::support`]).
+    #[inline(always)]
+    pub fn flux_support(&self, axis: Axis, st: &ParcelStencil) -> (usize, usize) {
+        let steps = self.node_steps(OperatorSet::Face(axis));
+        let [b, c] = axis.others().map(|x| x.index());
+        let first = st.flux_first[axis.index()] as usize;
+        (first, first + steps[b] + steps[c])
+    }
+
     /// [`ParcelStencil::first`] and [`ParcelStencil::flux_first`] from the
     /// centre operators' `lo` nodes, the cell and the nearest face along
     /// each axis.

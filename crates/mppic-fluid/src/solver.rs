@@ -153,6 +153,10 @@ impl BoundaryTable {
 /// No adjacent cell (a boundary face's outer side).
 const NO_CELL: u32 = u32::MAX;
 
+/// Rows whose products [`FaceSet::add_neighbour_correction`] keeps on the
+/// stack at a time (1 KB).
+const ROW_BLOCK: usize = 128;
+
 /// Work vectors of a face set's BiCGSTAB momentum solve.
 const MOMENTUM_WORK: usize = 6;
 
@@ -539,6 +543,17 @@ struct FreshResidual {
 struct Geometry {
     set_dims: [[usize; 3]; 3],
     spacing: [f64; 3],
+}
+
+/// What the momentum assembly of a face set takes besides the coupling and
+/// the grid: its old velocity component (m/s), gravity along its axis
+/// (m/s²), the time step (s) and the fluid density (kg/m³).
+#[derive(Clone, Copy)]
+struct AssemblyTerms<'a> {
+    u_old: &'a [f64],
+    g: f64,
+    dt: f64,
+    rho: f64,
 }
 
 /// The fluid solver: owns the grid topology, the assembled structures and
@@ -1330,7 +1345,8 @@ fn outflow_planes<const N: usize>(
     plane: usize,
     planes: std::ops::Range<usize>,
 ) {
-    // The first N flows of a node.
+    // The first N flows of a node; `interior` when it is known to be
+    // `Interior` (off both ends of its line along the set's axis).
     #[inline(always)]
     fn flow<const N: usize>(
         set: &FaceSet,
@@ -1338,8 +1354,13 @@ fn outflow_planes<const N: usize>(
         u: f64,
         cv: &CouplingView<'_>,
         inv_h: f64,
+        interior: bool,
     ) -> [f64; N] {
-        let flows = set.flows(idx, u, cv, inv_h);
+        let flows = if interior {
+            set.interior_flows(idx, u, cv, inv_h)
+        } else {
+            set.flows(idx, u, cv, inv_h)
+        };
         std::array::from_fn(|q| flows[q])
     }
     // Cells per row and rows per plane (the y set has nx nodes per row,
@@ -1364,10 +1385,10 @@ fn outflow_planes<const N: usize>(
             for j in 0..ny {
                 let node = (nx + 1) * (j + ny * k);
                 let cell = nx * (j + ny * k) - first;
-                let mut inflow = flow::<N>(set, node, u[node], cv, inv_h);
+                let mut inflow = flow::<N>(set, node, u[node], cv, inv_h, false);
                 for i in 0..nx {
                     let idx = node + i + 1;
-                    let outflow = flow::<N>(set, idx, u[idx], cv, inv_h);
+                    let outflow = flow::<N>(set, idx, u[idx], cv, inv_h, i + 1 < nx);
                     for (out, (q_in, q_out)) in outs.iter_mut().zip(inflow.iter().zip(&outflow)) {
                         out[cell + i] = (0.0 - q_in) + q_out;
                     }
@@ -1384,9 +1405,10 @@ fn outflow_planes<const N: usize>(
         for k in planes.clone() {
             for jj in 0..=ny {
                 let node = nx * (jj + (ny + 1) * k);
+                let interior = jj > 0 && jj < ny;
                 for i in 0..nx {
                     let idx = node + i;
-                    let q = flow::<N>(set, idx, u[idx], cv, inv_h);
+                    let q = flow::<N>(set, idx, u[idx], cv, inv_h, interior);
                     let cell = i + nx * (jj + ny * k);
                     for (out, q) in outs.iter_mut().zip(q) {
                         if jj > 0 {
@@ -1406,9 +1428,10 @@ fn outflow_planes<const N: usize>(
     let inv_h = 1.0 / set.h;
     for kk in planes.start..=planes.end {
         let (below, above) = (kk > planes.start, kk < planes.end);
+        let interior = kk > 0 && kk < set.n_axis;
         for c in 0..plane {
             let idx = c + plane * kk;
-            let q = flow::<N>(set, idx, u[idx], cv, inv_h);
+            let q = flow::<N>(set, idx, u[idx], cv, inv_h, interior);
             for (out, q) in outs.iter_mut().zip(q) {
                 if below {
                     out[idx - plane - first] += q;
@@ -1439,6 +1462,17 @@ impl FaceSet {
         }
     }
 
+    /// [`FaceSet::flows`] of an `Interior` node, without looking up its
+    /// kind and open fraction: fully open, so its mixture flow is
+    /// `area · 1 · θf · u + particle`, the same bits as `area · θf · u +
+    /// particle` (a product by 1 is exact).
+    #[inline(always)]
+    fn interior_flows(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> [f64; 2] {
+        debug_assert_eq!(self.kind[idx], NodeKind::Interior);
+        let particle = self.particle_flow(idx, u, cv, inv_h);
+        [self.area * self.theta[idx] * u + particle, particle]
+    }
+
     /// The particle part of [`FaceSet::flows`] at a non-fixed node
     /// (m³/s): (q + δ u − e ∇p)/h with the sums of the coupling.
     #[inline]
@@ -1464,117 +1498,280 @@ impl FaceSet {
         debug_assert_eq!(self.axis, A, "momentum assembly: the set's axis");
         self.fresh = None;
         let dims = self.dims;
-        // Rows in storage order, their (i, j, k) from the loops rather than
-        // divided out of the index.
-        let nodes = (0..dims[2])
-            .flat_map(|k| (0..dims[1]).flat_map(move |j| (0..dims[0]).map(move |i| [i, j, k])));
-        for (idx, ijk) in nodes.enumerate() {
-            let start = self.row_ptr[idx] as usize;
-            let end = self.row_ptr[idx + 1] as usize;
-            if self.kind[idx] == NodeKind::Fixed {
-                self.values[start] = 1.0;
-                self.a_p[idx] = 1.0;
-                self.a_sum[idx] = 1.0;
-                self.base_rhs[idx] = 0.0;
+        let terms = AssemblyTerms { u_old, g, dt, rho };
+        // Rows in storage order, each node's (i, j, k) from the loops rather
+        // than divided out of the index; the inner nodes of a row (as
+        // [`FaceSet::for_row_runs`] finds them) on their own path, the same
+        // arithmetic in the same order.
+        let [d0, d1, d2] = dims;
+        for k in 0..d2 {
+            for j in 0..d1 {
+                let row = d0 * (j + d1 * k);
+                let inner = j > 0 && j + 1 < d1 && k > 0 && k + 1 < d2 && d0 >= 3;
+                if inner {
+                    self.assemble_node::<A>(cv, &terms, geom, phi, row, [0, j, k]);
+                    self.assemble_inner_run::<A>(
+                        cv,
+                        &terms,
+                        geom,
+                        phi,
+                        row + 1..row + d0 - 1,
+                        [j, k],
+                    );
+                    let last = d0 - 1;
+                    self.assemble_node::<A>(cv, &terms, geom, phi, row + last, [last, j, k]);
+                } else {
+                    for i in 0..d0 {
+                        self.assemble_node::<A>(cv, &terms, geom, phi, row + i, [i, j, k]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`FaceSet::assemble_momentum`] of node `idx` at `ijk`, any node.
+    #[inline(always)]
+    fn assemble_node<const A: usize>(
+        &mut self,
+        cv: &CouplingView<'_>,
+        terms: &AssemblyTerms<'_>,
+        geom: &Geometry,
+        phi: &[Vec<f64>; 3],
+        idx: usize,
+        ijk: [usize; 3],
+    ) {
+        let AssemblyTerms { u_old, g, dt, rho } = *terms;
+        let dims = self.dims;
+        let start = self.row_ptr[idx] as usize;
+        let end = self.row_ptr[idx + 1] as usize;
+        if self.kind[idx] == NodeKind::Fixed {
+            self.values[start] = 1.0;
+            self.a_p[idx] = 1.0;
+            self.a_sum[idx] = 1.0;
+            self.base_rhs[idx] = 0.0;
+            return;
+        }
+        let th = self.theta[idx];
+        let om = self.omega(idx);
+        let inertia = rho * th * om / dt;
+        // Diagonal: inertia + implicit drag (Eq. 50). A molecular
+        // viscosity would add its face conductances here and to the
+        // neighbours below.
+        let mut a_p = inertia + cv.drag.at(idx);
+        let mut a_nb_sum = 0.0;
+        let mut diag_pos = start;
+        // One neighbour entry at `pos` with the CV face flux `m`.
+        macro_rules! neighbour {
+            ($pos:expr, $m:expr) => {{
+                let (pos, m): (usize, Option<f64>) = ($pos, $m);
+                let m = m.unwrap_or(0.0);
+                // Upwind (Eq. 45): an inflow face couples to the
+                // neighbour.
+                let a_nb = (-m).max(0.0);
+                a_p += a_nb;
+                a_nb_sum += a_nb;
+                self.values[pos] = -a_nb;
+                if let Some(flux) = self.entry_flux.get_mut(pos) {
+                    *flux = m.abs();
+                }
+            }};
+        }
+        if end - start == 7 {
+            // A full row (an interior node: every neighbour in the set,
+            // no boundary along any axis): the entries in `ROW_ORDER`
+            // written out, so that each face's axes are constants, as
+            // the loop below would visit them.
+            macro_rules! flux {
+                ($b:literal, $upper:literal) => {
+                    self.cv_face_flux::<A, $b, $upper>(idx, ijk, rho, geom, phi)
+                };
+            }
+            neighbour!(start, flux!(2, false));
+            neighbour!(start + 1, flux!(1, false));
+            neighbour!(start + 2, flux!(0, false));
+            diag_pos = start + 3;
+            neighbour!(start + 4, flux!(0, true));
+            neighbour!(start + 5, flux!(1, true));
+            neighbour!(start + 6, flux!(2, true));
+        } else {
+            for (pos, &dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
+                if dir == DIAG {
+                    diag_pos = pos;
+                    continue;
+                }
+                neighbour!(
+                    pos,
+                    self.cv_face_flux_towards::<A>(idx, ijk, dir, rho, geom, phi)
+                );
+            }
+        }
+        // Cross-axis CV faces on the domain boundary: inflow brings zero
+        // tangential momentum.
+        for b in 0..3 {
+            if b == A {
                 continue;
             }
-            let th = self.theta[idx];
-            let om = self.omega(idx);
+            if ijk[b] + 1 == dims[b] {
+                if let Some(m) =
+                    self.cv_face_flux_towards::<A>(idx, ijk, 2 * b as u8 + 1, rho, geom, phi)
+                {
+                    a_p += (-m).max(0.0);
+                }
+            }
+            if ijk[b] == 0 {
+                if let Some(m) =
+                    self.cv_face_flux_towards::<A>(idx, ijk, 2 * b as u8, rho, geom, phi)
+                {
+                    a_p += (-m).max(0.0);
+                }
+            }
+        }
+        // A pressure inlet is fed from a reservoir at rest: fluid that
+        // enters brings no momentum (upwind with zero outside velocity),
+        // so the steady inflow speed is bounded by Δp = ρ θf u² (a sudden
+        // expansion from the reservoir) instead of accelerating without
+        // bound. Pressure openings keep the zero-gradient outside
+        // velocity (a static ambient pressure).
+        if self.kind[idx] == NodeKind::Pressure {
+            // ijk is at hand: no second conversion from idx.
+            let node = self.boundary.at(ijk);
+            if node.reservoir {
+                let outward = if ijk[A] == 0 { -1.0 } else { 1.0 };
+                let inflow = -outward * u_old[idx];
+                if inflow > 0.0 {
+                    a_p += rho * th * self.area * node.open * inflow;
+                }
+            }
+        }
+        self.values[diag_pos] = a_p;
+        self.a_p[idx] = a_p;
+        let s = a_p - a_nb_sum;
+        self.a_sum[idx] = s;
+        self.base_rhs[idx] = inertia * u_old[idx] + cv.source.at(idx) + rho * th * om * g;
+    }
+
+    /// [`FaceSet::assemble_node`] of the inner nodes `run` of row (`j`,
+    /// `k`) ([`FaceSet::for_row_runs`]): `Interior`, with all seven entries stored one
+    /// row after another and every CV face inside the box, so no boundary
+    /// term. The same operations in the same order (the same bits), on
+    /// slices that start at the run: the neighbours' fluxes step by one
+    /// node along the row, as the nodes do, instead of being indexed from
+    /// (i, j, k) node by node.
+    #[inline(always)]
+    fn assemble_inner_run<const A: usize>(
+        &mut self,
+        cv: &CouplingView<'_>,
+        terms: &AssemblyTerms<'_>,
+        geom: &Geometry,
+        phi: &[Vec<f64>; 3],
+        run: std::ops::Range<usize>,
+        [j, k]: [usize; 2],
+    ) {
+        let AssemblyTerms { u_old, g, dt, rho } = *terms;
+        let (first, len) = (run.start, run.len());
+        let ijk = [first - self.dims[0] * (j + self.dims[1] * k), j, k];
+        // Along the set's own axis: its own fluxes, half a node each way.
+        let s = self.strides[A];
+        let own = &phi[A];
+        let (own_lo, own_here, own_hi) = (
+            &own[first - s..first - s + len],
+            &own[first..first + len],
+            &own[first + s..first + s + len],
+        );
+        let (up_coef, lo_coef) = (rho * self.area * 0.5, -rho * self.area * 0.5);
+        // Across: the other set's fluxes on the CV face's two halves (its
+        // nodes at A-index ia − 1 and ia), below and above along B.
+        let empty: &[f64] = &[];
+        let mut across = [[(empty, empty); 2]; 3];
+        let mut cross_coef = [0.0; 3];
+        for b in (0..3).filter(|&b| b != A) {
+            let other_dims = geom.set_dims[b];
+            let other = &phi[b];
+            let c = 3 - A - b;
+            let half_area = 0.5 * geom.spacing[A] * geom.spacing[c];
+            cross_coef[b] = rho * half_area;
+            let step = [1, other_dims[0], other_dims[0] * other_dims[1]][A];
+            for upper in [false, true] {
+                let mut node = ijk;
+                node[b] += usize::from(upper);
+                node[A] -= 1;
+                let lo = lin(node, other_dims);
+                across[b][usize::from(upper)] =
+                    (&other[lo..lo + len], &other[lo + step..lo + step + len]);
+            }
+        }
+        let start = self.row_ptr[first] as usize;
+        let Self {
+            values,
+            entry_flux,
+            a_p: a_p_out,
+            a_sum,
+            base_rhs,
+            theta,
+            cell_volume,
+            ..
+        } = self;
+        let values = &mut values[start..start + 7 * len];
+        let mut fluxes = (!entry_flux.is_empty()).then(|| &mut entry_flux[start..start + 7 * len]);
+        let (a_p_out, a_sum) = (
+            &mut a_p_out[first..first + len],
+            &mut a_sum[first..first + len],
+        );
+        let base_rhs = &mut base_rhs[first..first + len];
+        let (theta, u_old) = (&theta[first..first + len], &u_old[first..first + len]);
+        let om = *cell_volume;
+        for (t, row_values) in values.chunks_exact_mut(7).enumerate() {
+            let row_values: &mut [f64; 7] = row_values.try_into().expect("seven entries");
+            let idx = first + t;
+            let th = theta[t];
             let inertia = rho * th * om / dt;
-            // Diagonal: inertia + implicit drag (Eq. 50). A molecular
-            // viscosity would add its face conductances here and to the
-            // neighbours below.
             let mut a_p = inertia + cv.drag.at(idx);
             let mut a_nb_sum = 0.0;
-            let mut diag_pos = start;
-            // One neighbour entry at `pos` with the CV face flux `m`.
-            macro_rules! neighbour {
-                ($pos:expr, $m:expr) => {{
-                    let (pos, m): (usize, Option<f64>) = ($pos, $m);
-                    let m = m.unwrap_or(0.0);
-                    // Upwind (Eq. 45): an inflow face couples to the
-                    // neighbour.
-                    let a_nb = (-m).max(0.0);
-                    a_p += a_nb;
-                    a_nb_sum += a_nb;
-                    self.values[pos] = -a_nb;
-                    if let Some(flux) = self.entry_flux.get_mut(pos) {
-                        *flux = m.abs();
+            // The CV face flux towards (`b`, `upper`), as `cv_face_flux`.
+            macro_rules! flux {
+                ($b:literal, $upper:literal) => {{
+                    if $b == A {
+                        if $upper {
+                            up_coef * (own_here[t] + own_hi[t])
+                        } else {
+                            lo_coef * (own_lo[t] + own_here[t])
+                        }
+                    } else {
+                        let (lo, hi) = across[$b][$upper as usize];
+                        let mut sum = 0.0;
+                        sum += lo[t];
+                        sum += hi[t];
+                        let m = cross_coef[$b] * sum;
+                        if $upper {
+                            m
+                        } else {
+                            -m
+                        }
                     }
                 }};
             }
-            if end - start == 7 {
-                // A full row (an interior node: every neighbour in the set,
-                // no boundary along any axis): the entries in `ROW_ORDER`
-                // written out, so that each face's axes are constants, as
-                // the loop below would visit them.
-                macro_rules! flux {
-                    ($b:literal, $upper:literal) => {
-                        self.cv_face_flux::<A, $b, $upper>(idx, ijk, rho, geom, phi)
-                    };
-                }
-                neighbour!(start, flux!(2, false));
-                neighbour!(start + 1, flux!(1, false));
-                neighbour!(start + 2, flux!(0, false));
-                diag_pos = start + 3;
-                neighbour!(start + 4, flux!(0, true));
-                neighbour!(start + 5, flux!(1, true));
-                neighbour!(start + 6, flux!(2, true));
-            } else {
-                for (pos, &dir) in (start..end).zip(row_dirs(self.row_mask[idx])) {
-                    if dir == DIAG {
-                        diag_pos = pos;
-                        continue;
-                    }
-                    neighbour!(
-                        pos,
-                        self.cv_face_flux_towards::<A>(idx, ijk, dir, rho, geom, phi)
-                    );
+            // The entries in `ROW_ORDER`, as `assemble_node` writes a full row.
+            let row = 7 * t;
+            for (slot, m) in [0, 1, 2, 4, 5, 6].into_iter().zip([
+                flux!(2, false),
+                flux!(1, false),
+                flux!(0, false),
+                flux!(0, true),
+                flux!(1, true),
+                flux!(2, true),
+            ]) {
+                let a_nb = (-m).max(0.0);
+                a_p += a_nb;
+                a_nb_sum += a_nb;
+                row_values[slot] = -a_nb;
+                if let Some(f) = fluxes.as_deref_mut() {
+                    f[row + slot] = m.abs();
                 }
             }
-            // Cross-axis CV faces on the domain boundary: inflow brings zero
-            // tangential momentum.
-            for b in 0..3 {
-                if b == A {
-                    continue;
-                }
-                if ijk[b] + 1 == dims[b] {
-                    if let Some(m) =
-                        self.cv_face_flux_towards::<A>(idx, ijk, 2 * b as u8 + 1, rho, geom, phi)
-                    {
-                        a_p += (-m).max(0.0);
-                    }
-                }
-                if ijk[b] == 0 {
-                    if let Some(m) =
-                        self.cv_face_flux_towards::<A>(idx, ijk, 2 * b as u8, rho, geom, phi)
-                    {
-                        a_p += (-m).max(0.0);
-                    }
-                }
-            }
-            // A pressure inlet is fed from a reservoir at rest: fluid that
-            // enters brings no momentum (upwind with zero outside velocity),
-            // so the steady inflow speed is bounded by Δp = ρ θf u² (a sudden
-            // expansion from the reservoir) instead of accelerating without
-            // bound. Pressure openings keep the zero-gradient outside
-            // velocity (a static ambient pressure).
-            if self.kind[idx] == NodeKind::Pressure {
-                // ijk is at hand: no second conversion from idx.
-                let node = self.boundary.at(ijk);
-                if node.reservoir {
-                    let outward = if ijk[A] == 0 { -1.0 } else { 1.0 };
-                    let inflow = -outward * u_old[idx];
-                    if inflow > 0.0 {
-                        a_p += rho * th * self.area * node.open * inflow;
-                    }
-                }
-            }
-            self.values[diag_pos] = a_p;
-            self.a_p[idx] = a_p;
-            let s = a_p - a_nb_sum;
-            self.a_sum[idx] = s;
-            self.base_rhs[idx] = inertia * u_old[idx] + cv.source.at(idx) + rho * th * om * g;
+            row_values[3] = a_p;
+            a_p_out[t] = a_p;
+            a_sum[t] = a_p - a_nb_sum;
+            base_rhs[t] = inertia * u_old[t] + cv.source.at(idx) + rho * th * om * g;
         }
     }
 
@@ -1986,14 +2183,32 @@ impl FaceSet {
                 }
             });
             // (A u')_row where it is used: no vector of A u' is stored.
+            // Runs of inner rows ([`FaceSet::for_row_runs`], none of them
+            // fixed) take their products as `apply_rows` does.
             let du = &*first;
             for_chunks_mut(team, u, |o, uc| {
-                for (t, ui) in uc.iter_mut().enumerate() {
-                    let idx = o + t;
-                    if this.kind[idx] != NodeKind::Fixed {
-                        *ui += du[idx] - this.row_times(du, idx) / this.a_sum[idx];
+                this.for_row_runs(o..o + uc.len(), |run, inner| {
+                    if inner {
+                        // The products a block of rows at a time, on the stack.
+                        let mut products = [0.0; ROW_BLOCK];
+                        for start in run.clone().step_by(ROW_BLOCK) {
+                            let len = ROW_BLOCK.min(run.end - start);
+                            let products = &mut products[..len];
+                            this.inner_rows_times(du, start, products);
+                            let (us, dus) = (&mut uc[start - o..][..len], &du[start..][..len]);
+                            let sums = &this.a_sum[start..][..len];
+                            for t in 0..len {
+                                us[t] += dus[t] - products[t] / sums[t];
+                            }
+                        }
+                    } else {
+                        for idx in run {
+                            if this.kind[idx] != NodeKind::Fixed {
+                                uc[idx - o] += du[idx] - this.row_times(du, idx) / this.a_sum[idx];
+                            }
+                        }
                     }
-                }
+                });
             });
         }
         self.work = w;
@@ -2152,6 +2367,16 @@ mod tests {
 
     /// [`stepped_solver`] on `cells` cells of 1 cm.
     fn stepped_solver_on(cells: [usize; 3]) -> (FluidSolver, FluidState) {
+        let (fluid, state, _) = stepped_solver_with(cells, FluidSettings::default());
+        (fluid, state)
+    }
+
+    /// [`stepped_solver_on`] with `settings`, and the particle sums it
+    /// stepped with.
+    fn stepped_solver_with(
+        cells: [usize; 3],
+        settings: FluidSettings,
+    ) -> (FluidSolver, FluidState, Coupling) {
         let grid = Grid::from_extent(cells, cells.map(|n| 0.01 * n as f64), [0.0; 3]).unwrap();
         let inlet = Patch {
             name: "inlet".into(),
@@ -2171,13 +2396,8 @@ mod tests {
             kind: BoundaryKind::PressureOpening { pressure: 0.0 },
         };
         let boundary = BoundaryLayout::new(&grid, vec![inlet, top]).unwrap();
-        let mut fluid = FluidSolver::new(
-            &grid,
-            &boundary,
-            FluidProperties { density: 1.2 },
-            FluidSettings::default(),
-        )
-        .unwrap();
+        let mut fluid =
+            FluidSolver::new(&grid, &boundary, FluidProperties { density: 1.2 }, settings).unwrap();
         let mut state = FluidState::at_rest(&grid);
         let mut coupling = Coupling::zeros(&grid);
         let om = grid.cell_volume();
@@ -2198,7 +2418,89 @@ mod tests {
                 .step(&mut state, &coupling, [0.0, 0.0, -9.8], 1e-3)
                 .unwrap();
         }
-        (fluid, state)
+        (fluid, state, coupling)
+    }
+
+    /// The momentum assembly's way through the inner nodes of a row gives
+    /// the bits of assembling every node on its own (every matrix entry,
+    /// a_P, a_P − Σ a_nb, right-hand side and, with a convection blend,
+    /// entry flux of each set), and the divergences' flows of interior
+    /// nodes those of the general flows.
+    #[test]
+    fn inner_assembly_and_interior_flows_give_the_general_bits() {
+        let settings = FluidSettings {
+            convection_blend: 0.5,
+            ..FluidSettings::default()
+        };
+        let (mut fluid, state, coupling) = stepped_solver_with([6, 5, 7], settings);
+        let views = [coupling.x.view(), coupling.y.view(), coupling.z.view()];
+        let (geom, phi) = (fluid.geom, fluid.phi.clone());
+        assert!(phi.iter().flatten().any(|&f| f != 0.0), "the flow moves");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (a, set) in fluid.sets.iter_mut().enumerate() {
+            let u_old = state.velocity.component(mppic_grid::Axis::ALL[a]).0;
+            let terms = AssemblyTerms {
+                u_old,
+                g: [0.3, -0.2, -9.8][a],
+                dt: 1e-3,
+                rho: 1.2,
+            };
+            let assembled = |set: &mut FaceSet, node_by_node: bool| {
+                for v in [
+                    &mut set.values,
+                    &mut set.a_p,
+                    &mut set.a_sum,
+                    &mut set.base_rhs,
+                    &mut set.entry_flux,
+                ] {
+                    v.fill(f64::NAN);
+                }
+                let AssemblyTerms { u_old, g, dt, rho } = terms;
+                if node_by_node {
+                    for idx in 0..set.len() {
+                        let ijk = node_ijk(idx, set.dims);
+                        let cv = &views[a];
+                        match a {
+                            0 => set.assemble_node::<0>(cv, &terms, &geom, &phi, idx, ijk),
+                            1 => set.assemble_node::<1>(cv, &terms, &geom, &phi, idx, ijk),
+                            _ => set.assemble_node::<2>(cv, &terms, &geom, &phi, idx, ijk),
+                        }
+                    }
+                } else {
+                    let assemble = match a {
+                        0 => FaceSet::assemble_momentum::<0>,
+                        1 => FaceSet::assemble_momentum::<1>,
+                        _ => FaceSet::assemble_momentum::<2>,
+                    };
+                    assemble(set, &views[a], u_old, g, dt, rho, &geom, &phi);
+                }
+                [
+                    &set.values,
+                    &set.a_p,
+                    &set.a_sum,
+                    &set.base_rhs,
+                    &set.entry_flux,
+                ]
+                .map(|v| bits(v))
+            };
+            assert!(!set.entry_flux.is_empty(), "a blend keeps the entry fluxes");
+            let by_rows = assembled(set, false);
+            assert_eq!(by_rows, assembled(set, true), "set {a}");
+            let inv_h = 1.0 / set.h;
+            let interior: Vec<usize> = (0..set.len())
+                .filter(|&i| set.kind[i] == NodeKind::Interior)
+                .collect();
+            assert!(!interior.is_empty());
+            for idx in interior {
+                let (u, cv) = (u_old[idx], &views[a]);
+                let fast = set.interior_flows(idx, u, cv, inv_h);
+                assert_eq!(
+                    bits(&fast),
+                    bits(&set.flows(idx, u, cv, inv_h)),
+                    "set {a}, node {idx}"
+                );
+            }
+        }
     }
 
     /// On a grid of at least `PAR_MIN` cells, whose passes (the

@@ -1402,6 +1402,11 @@ fn restrict_operator(fine: &Stencil, coarse: &mut Stencil, s: [u32; 3], scale: f
 /// stack (4 KB); longer rows go through the level's residual vector.
 const STACK_ROW: usize = 512;
 
+/// The row buffer [`restrict_residual`] zeroes for rows of at most this
+/// many cells (512 B): zeroing [`STACK_ROW`] cells for every fine plane
+/// cost more than the short rows of C or B need.
+const SHORT_ROW: usize = 64;
+
 /// coarse = R (b − A x), R the sum over each agglomerate: each fine x row's
 /// residual is formed in a row buffer on the stack and added to its coarse
 /// row at once, so the fine residual is neither stored nor read back. The
@@ -1421,14 +1426,33 @@ fn restrict_residual(
     cd: [usize; 3],
     coarse: &mut [f64],
 ) {
-    let [nx, ny, _] = op.dims;
+    let nx = op.dims[0];
     if nx > STACK_ROW {
         op.residual_on(team, x, b, r);
         aggregate_sum(team, op.dims, r, s, cd, coarse);
         return;
     }
+    if nx <= SHORT_ROW {
+        restrict_rows::<SHORT_ROW>(team, op, x, b, s, cd, coarse);
+    } else {
+        restrict_rows::<STACK_ROW>(team, op, x, b, s, cd, coarse);
+    }
+}
+
+/// [`restrict_residual`] of rows of at most `N` cells, each row's residual
+/// in a buffer of `N` on the stack.
+fn restrict_rows<const N: usize>(
+    team: Option<&Team>,
+    op: &Stencil,
+    x: &[f64],
+    b: &[f64],
+    s: [u32; 3],
+    cd: [usize; 3],
+    coarse: &mut [f64],
+) {
+    let [nx, ny, _] = op.dims;
     for_coarse_planes(team, op.dims, s, cd, coarse, x.len(), |cp, k| {
-        let mut row = [0.0f64; STACK_ROW];
+        let mut row = [0.0f64; N];
         let row = &mut row[..nx];
         for j in 0..ny {
             op.residual_row(x, b, row, j, k);

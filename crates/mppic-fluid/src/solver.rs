@@ -1781,9 +1781,19 @@ impl FaceSet {
         let mut grad = std::mem::take(&mut self.grad);
         let this = &*self;
         for_chunks_mut(team, &mut grad, |o, gc| {
-            for (t, g) in gc.iter_mut().enumerate() {
-                *g = this.gradient_at(p, o + t, inv_h);
-            }
+            this.for_row_runs(o..o + gc.len(), |run, inner| {
+                if inner {
+                    let (above, below) = this.inner_cell_values(p, &run);
+                    let gc = &mut gc[run.start - o..][..run.len()];
+                    for ((g, hi), lo) in gc.iter_mut().zip(above).zip(below) {
+                        *g = (hi - lo) * inv_h;
+                    }
+                } else {
+                    for idx in run {
+                        gc[idx - o] = this.gradient_at(p, idx, inv_h);
+                    }
+                }
+            });
         });
         self.grad = grad;
     }
@@ -2032,11 +2042,19 @@ impl FaceSet {
                 let beta = (rho_new / rho) * (alpha / omega);
                 rho = rho_new;
                 let (rr, vv) = (&*r, &*v);
+                // Each chunk's slices cut to its length, so that the loops
+                // index without bounds checks (and are vectorised).
                 for_chunks_mut2(team, p, yz, |o, pc, yc| {
-                    for t in 0..pc.len() {
-                        let i = o + t;
-                        pc[t] = rr[i] + beta * (pc[t] - omega * vv[i]);
-                        yc[t] = pc[t] / a_p[i];
+                    let len = pc.len();
+                    let (rr, vv, ap, yc) = (
+                        &rr[o..o + len],
+                        &vv[o..o + len],
+                        &a_p[o..o + len],
+                        &mut yc[..len],
+                    );
+                    for t in 0..len {
+                        pc[t] = rr[t] + beta * (pc[t] - omega * vv[t]);
+                        yc[t] = pc[t] / ap[t];
                     }
                 });
                 // v = A y, and r̂·v.
@@ -2060,12 +2078,14 @@ impl FaceSet {
                     [Reduce::Max],
                     |o, [uc, sc, zc]| {
                         let mut m = 0.0f64;
-                        for t in 0..uc.len() {
-                            let i = o + t;
+                        let len = uc.len();
+                        let (sc, zc) = (&mut sc[..len], &mut zc[..len]);
+                        let (vv, ap) = (&vv[o..o + len], &a_p[o..o + len]);
+                        for t in 0..len {
                             uc[t] += alpha * zc[t];
-                            sc[t] -= alpha * vv[i];
+                            sc[t] -= alpha * vv[t];
                             m = m.max(sc[t].abs());
-                            zc[t] = sc[t] / a_p[i];
+                            zc[t] = sc[t] / ap[t];
                         }
                         [m]
                     },
@@ -2097,10 +2117,12 @@ impl FaceSet {
                     [Reduce::Max, Reduce::Sum],
                     |o, [uc, rc]| {
                         let mut m = 0.0f64;
-                        for q in 0..uc.len() {
-                            let i = o + q;
-                            uc[q] += omega * zz[i];
-                            rc[q] -= omega * tv[i];
+                        let len = uc.len();
+                        let rc = &mut rc[..len];
+                        let (zz, tv) = (&zz[o..o + len], &tv[o..o + len]);
+                        for q in 0..len {
+                            uc[q] += omega * zz[q];
+                            rc[q] -= omega * tv[q];
                             m = m.max(rc[q].abs());
                         }
                         [m, dot_chunk(&hat[o..o + rc.len()], rc)]
@@ -2126,12 +2148,60 @@ impl FaceSet {
     fn correct(&self, team: Option<&Team>, u: &mut [f64], p_corr: &[f64]) {
         let inv_h = 1.0 / self.h;
         for_chunks_mut(team, u, |o, uc| {
-            for (t, ui) in uc.iter_mut().enumerate() {
-                if let Some(c) = self.correction_at(p_corr, o + t, inv_h) {
-                    *ui -= c;
+            self.for_row_runs(o..o + uc.len(), |run, inner| {
+                if inner {
+                    let uc = &mut uc[run.start - o..][..run.len()];
+                    self.inner_corrections(p_corr, &run, inv_h, |t, c| uc[t] -= c);
+                } else {
+                    for idx in run {
+                        if let Some(c) = self.correction_at(p_corr, idx, inv_h) {
+                            uc[idx - o] -= c;
+                        }
+                    }
                 }
-            }
+            });
         });
+    }
+
+    /// [`FaceSet::correction_at`] of each node `run.start + t` of a run of
+    /// inner nodes ([`FaceSet::for_row_runs`]), handed to `each(t, d ∇p′)`:
+    /// the same expression, with the run's cells read as two rows
+    /// ([`FaceSet::inner_cell_values`]).
+    #[inline(always)]
+    fn inner_corrections(
+        &self,
+        p_corr: &[f64],
+        run: &std::ops::Range<usize>,
+        inv_h: f64,
+        mut each: impl FnMut(usize, f64),
+    ) {
+        let (above, below) = self.inner_cell_values(p_corr, run);
+        let (c, sums) = (&self.c[run.clone()], &self.a_sum[run.clone()]);
+        for t in 0..run.len() {
+            let g = (above[t] - below[t]) * inv_h;
+            each(t, (c[t] / sums[t]) * g);
+        }
+    }
+
+    /// The values of a cell field `p` in the cells above and below each node
+    /// of a run of inner nodes ([`FaceSet::for_row_runs`]) along the set's
+    /// axis, as two slices of the run's length: along such a run the cells
+    /// of consecutive nodes are consecutive, so node `run.start + t` lies
+    /// between cells `up + t − stride` and `up + t` (what `cells` holds for
+    /// it, without reading it).
+    #[inline(always)]
+    fn inner_cell_values<'a>(
+        &self,
+        p: &'a [f64],
+        run: &std::ops::Range<usize>,
+    ) -> (&'a [f64], &'a [f64]) {
+        let mut cell_dims = self.dims;
+        cell_dims[self.axis] -= 1;
+        let up = lin(node_ijk(run.start, self.dims), cell_dims);
+        let stride = [1, cell_dims[0], cell_dims[0] * cell_dims[1]][self.axis];
+        debug_assert_eq!(self.cells[run.start], [(up - stride) as u32, up as u32]);
+        let len = run.len();
+        (&p[up..up + len], &p[up - stride..up - stride + len])
     }
 
     /// d ∇p′ at node `idx` (m/s), what [`FaceSet::correct`] takes from its
@@ -2175,12 +2245,19 @@ impl FaceSet {
             let inv_h = 1.0 / self.h;
             let this = &*self;
             for_chunks_mut(team, first, |o, dc| {
-                for (t, du) in dc.iter_mut().enumerate() {
-                    *du = match this.correction_at(p_corr, o + t, inv_h) {
-                        Some(c) => 0.0 - c,
-                        None => 0.0,
-                    };
-                }
+                this.for_row_runs(o..o + dc.len(), |run, inner| {
+                    if inner {
+                        let dc = &mut dc[run.start - o..][..run.len()];
+                        this.inner_corrections(p_corr, &run, inv_h, |t, c| dc[t] = 0.0 - c);
+                    } else {
+                        for idx in run {
+                            dc[idx - o] = match this.correction_at(p_corr, idx, inv_h) {
+                                Some(c) => 0.0 - c,
+                                None => 0.0,
+                            };
+                        }
+                    }
+                });
             });
             // (A u')_row where it is used: no vector of A u' is stored.
             // Runs of inner rows ([`FaceSet::for_row_runs`], none of them
@@ -2316,7 +2393,7 @@ impl FaceSet {
             &mut rc[first - o..first - o + len],
         );
         self.inner_rows_times(u, first, rc);
-        let cells = &self.cells[first..first + len];
+        let (above, below) = self.inner_cell_values(p, &nodes);
         let (base, c, a_p) = (
             &self.base_rhs[first..first + len],
             &self.c[first..first + len],
@@ -2325,8 +2402,7 @@ impl FaceSet {
         let here = &u[first..first + len];
         for t in 0..len {
             debug_assert!(self.kind[first + t] == NodeKind::Interior);
-            let [lo, up] = cells[t];
-            let grad = (p[up as usize] - p[lo as usize]) * inv_h;
+            let grad = (above[t] - below[t]) * inv_h;
             gc[t] = grad;
             let ri = (base[t] - c[t] * grad) - rc[t];
             rc[t] = ri;
@@ -2424,8 +2500,9 @@ mod tests {
     /// The momentum assembly's way through the inner nodes of a row gives
     /// the bits of assembling every node on its own (every matrix entry,
     /// a_P, a_P − Σ a_nb, right-hand side and, with a convection blend,
-    /// entry flux of each set), and the divergences' flows of interior
-    /// nodes those of the general flows.
+    /// entry flux of each set); the divergences' flows of interior nodes,
+    /// ∇p and the velocity correction on inner runs give those of the
+    /// node-by-node ways.
     #[test]
     fn inner_assembly_and_interior_flows_give_the_general_bits() {
         let settings = FluidSettings {
@@ -2435,6 +2512,7 @@ mod tests {
         let (mut fluid, state, coupling) = stepped_solver_with([6, 5, 7], settings);
         let views = [coupling.x.view(), coupling.y.view(), coupling.z.view()];
         let (geom, phi) = (fluid.geom, fluid.phi.clone());
+        let cells = fluid.cells.iter().product();
         assert!(phi.iter().flatten().any(|&f| f != 0.0), "the flow moves");
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for (a, set) in fluid.sets.iter_mut().enumerate() {
@@ -2500,6 +2578,22 @@ mod tests {
                     "set {a}, node {idx}"
                 );
             }
+            // ∇p and the velocity correction, the inner runs from their
+            // rows of cells, against node by node.
+            let n = set.len();
+            let p = noise(cells, 30 + a as u64, -50.0, 50.0);
+            set.pressure_gradient(None, &p);
+            let by_node: Vec<f64> = (0..n).map(|i| set.gradient_at(&p, i, inv_h)).collect();
+            assert_eq!(bits(&set.grad), bits(&by_node), "set {a}: ∇p");
+            let mut corrected = u_old.to_vec();
+            set.correct(None, &mut corrected, &p);
+            let by_node: Vec<f64> = (0..n)
+                .map(|i| match set.correction_at(&p, i, inv_h) {
+                    Some(c) => u_old[i] - c,
+                    None => u_old[i],
+                })
+                .collect();
+            assert_eq!(bits(&corrected), bits(&by_node), "set {a}: correction");
         }
     }
 

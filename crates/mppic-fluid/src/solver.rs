@@ -153,6 +153,19 @@ impl BoundaryTable {
 /// No adjacent cell (a boundary face's outer side).
 const NO_CELL: u32 = u32::MAX;
 
+/// `m.max(v)` for a running maximum `m` that starts at +0 and is only ever
+/// given values ≥ +0 or NaN: the same value (a NaN `v` leaves `m`, as
+/// `f64::max` does; `m` is never NaN), as one compare-and-select, where
+/// `f64::max`'s NaN rule takes four instructions per value.
+#[inline(always)]
+fn running_max(m: f64, v: f64) -> f64 {
+    if v > m {
+        v
+    } else {
+        m
+    }
+}
+
 /// Rows whose products [`FaceSet::add_neighbour_correction`] keeps on the
 /// stack at a time (1 KB).
 const ROW_BLOCK: usize = 128;
@@ -2084,7 +2097,7 @@ impl FaceSet {
                         for t in 0..len {
                             uc[t] += alpha * zc[t];
                             sc[t] -= alpha * vv[t];
-                            m = m.max(sc[t].abs());
+                            m = running_max(m, sc[t].abs());
                             zc[t] = sc[t] / ap[t];
                         }
                         [m]
@@ -2123,7 +2136,7 @@ impl FaceSet {
                         for q in 0..len {
                             uc[q] += omega * zz[q];
                             rc[q] -= omega * tv[q];
-                            m = m.max(rc[q].abs());
+                            m = running_max(m, rc[q].abs());
                         }
                         [m, dot_chunk(&hat[o..o + rc.len()], rc)]
                     },
@@ -2374,10 +2387,11 @@ impl FaceSet {
                 let rhs = self.rhs_at(u, idx, grad, blend);
                 let ri = rhs - self.row_times(u, idx);
                 rc[t] = ri;
-                *all = all.max(ri.abs());
+                *all = running_max(*all, ri.abs());
                 if self.kind[idx] != NodeKind::Fixed {
-                    *m = m.max(ri.abs());
-                    *den = den.max(
+                    *m = running_max(*m, ri.abs());
+                    *den = running_max(
+                        *den,
                         self.base_rhs[idx].abs()
                             + (self.c[idx] * grad).abs()
                             + (self.a_p[idx] * u[idx]).abs(),
@@ -2406,9 +2420,12 @@ impl FaceSet {
             gc[t] = grad;
             let ri = (base[t] - c[t] * grad) - rc[t];
             rc[t] = ri;
-            *all = all.max(ri.abs());
-            *m = m.max(ri.abs());
-            *den = den.max(base[t].abs() + (c[t] * grad).abs() + (a_p[t] * here[t]).abs());
+            *all = running_max(*all, ri.abs());
+            *m = running_max(*m, ri.abs());
+            *den = running_max(
+                *den,
+                base[t].abs() + (c[t] * grad).abs() + (a_p[t] * here[t]).abs(),
+            );
         }
     }
 }
@@ -2495,6 +2512,30 @@ mod tests {
                 .unwrap();
         }
         (fluid, state, coupling)
+    }
+
+    /// `running_max` folds to `f64::max`'s bits over magnitudes, NaN among
+    /// them (skipped by both), from +0.
+    #[test]
+    fn running_max_is_f64_max_over_magnitudes() {
+        let values = [
+            0.0,
+            -0.0f64,
+            f64::NAN,
+            1e-310,
+            3.5,
+            f64::NAN,
+            2.0,
+            f64::INFINITY,
+            7.0,
+        ];
+        for start in 0..values.len() {
+            let tail = values[start..].iter().map(|v| v.abs());
+            let ours = tail.clone().fold(0.0, running_max);
+            let std = tail.fold(0.0, f64::max);
+            assert_eq!(ours.to_bits(), std.to_bits(), "from value {start}");
+        }
+        assert_eq!(running_max(0.0, f64::NAN).to_bits(), 0.0f64.to_bits());
     }
 
     /// The momentum assembly's way through the inner nodes of a row gives

@@ -137,6 +137,20 @@ impl<'a> Strided<'a> {
     pub fn at(&self, i: usize) -> f64 {
         self.data[i * self.stride]
     }
+
+    /// The sums at nodes `first..first + len` in order (as many as there
+    /// are), without indexing each.
+    #[inline(always)]
+    pub fn run(&self, first: usize, len: usize) -> impl Iterator<Item = f64> + 'a {
+        let data: &'a [f64] = self.data;
+        // Node `first + t` at `t · stride` of the run's values, which end at
+        // its last node's value: `len` chunks, each led by its node's sum.
+        let run = match len {
+            0 => &data[..0],
+            _ => &data[first * self.stride..(first + len - 1) * self.stride + 1],
+        };
+        run.chunks(self.stride).map(|c| c[0])
+    }
 }
 
 /// One face set's seven sums as the solver reads them, whichever layout
@@ -340,5 +354,28 @@ fn unpack_set<L: Location>(c: &mut FaceCoupling<L>, hat: &[f64], flux: &[f64]) {
         c.flux_drag[n] = f[0];
         c.flux_pressure[n] = f[1];
         c.flux_explicit[n] = f[2];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run of a packed column is the column's values node by node, the
+    /// last node's included (its row ends past the column's last value).
+    #[test]
+    fn a_run_reads_what_at_reads() {
+        let nodes = 5;
+        let values: Vec<f64> = (0..3 * nodes).map(|v| v as f64).collect();
+        for column in 0..3 {
+            let sums = Strided::new(&values, column, 3);
+            for first in 0..nodes {
+                for len in 0..=nodes - first {
+                    let run: Vec<f64> = sums.run(first, len).collect();
+                    let at: Vec<f64> = (first..first + len).map(|i| sums.at(i)).collect();
+                    assert_eq!(run, at, "column {column}, nodes {first}+{len}");
+                }
+            }
+        }
     }
 }

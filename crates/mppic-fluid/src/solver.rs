@@ -1399,13 +1399,19 @@ fn outflow_planes<const N: usize>(
                 let node = (nx + 1) * (j + ny * k);
                 let cell = nx * (j + ny * k) - first;
                 let mut inflow = flow::<N>(set, node, u[node], cv, inv_h, false);
-                for i in 0..nx {
-                    let idx = node + i + 1;
-                    let outflow = flow::<N>(set, idx, u[idx], cv, inv_h, i + 1 < nx);
-                    for (out, (q_in, q_out)) in outs.iter_mut().zip(inflow.iter().zip(&outflow)) {
-                        out[cell + i] = (0.0 - q_in) + q_out;
+                let mut rows = outs.each_mut().map(|out| &mut out[cell..cell + nx]);
+                // Faces 1 ..= nx − 1 are interior, the last one is not.
+                set.interior_flows_run(node + 1, nx - 1, u, cv, inv_h, |i, q| {
+                    let outflow: [f64; N] = std::array::from_fn(|n| q[n]);
+                    for (row, (q_in, q_out)) in rows.iter_mut().zip(inflow.iter().zip(&outflow)) {
+                        row[i] = (0.0 - q_in) + q_out;
                     }
                     inflow = outflow;
+                });
+                let last = node + nx;
+                let outflow = flow::<N>(set, last, u[last], cv, inv_h, false);
+                for (row, (q_in, q_out)) in rows.iter_mut().zip(inflow.iter().zip(&outflow)) {
+                    row[nx - 1] = (0.0 - q_in) + q_out;
                 }
             }
         }
@@ -1418,10 +1424,24 @@ fn outflow_planes<const N: usize>(
         for k in planes.clone() {
             for jj in 0..=ny {
                 let node = nx * (jj + (ny + 1) * k);
-                let interior = jj > 0 && jj < ny;
+                if jj > 0 && jj < ny {
+                    // An interior row of nodes: the high faces of cell row
+                    // jj − 1 and the low faces of row jj.
+                    let row = nx * (jj + ny * k) - first;
+                    let mut rows = outs
+                        .each_mut()
+                        .map(|out| out[row - nx..row + nx].split_at_mut(nx));
+                    set.interior_flows_run(node, nx, u, cv, inv_h, |i, q| {
+                        for ((below, above), q) in rows.iter_mut().zip(q) {
+                            below[i] += q;
+                            above[i] -= q;
+                        }
+                    });
+                    continue;
+                }
                 for i in 0..nx {
                     let idx = node + i;
-                    let q = flow::<N>(set, idx, u[idx], cv, inv_h, interior);
+                    let q = flow::<N>(set, idx, u[idx], cv, inv_h, false);
                     let cell = i + nx * (jj + ny * k);
                     for (out, q) in outs.iter_mut().zip(q) {
                         if jj > 0 {
@@ -1442,6 +1462,20 @@ fn outflow_planes<const N: usize>(
     for kk in planes.start..=planes.end {
         let (below, above) = (kk > planes.start, kk < planes.end);
         let interior = kk > 0 && kk < set.n_axis;
+        if interior && below && above {
+            // The high faces of cell plane kk − 1 and the low faces of kk.
+            let at = plane * kk - first;
+            let mut planes = outs
+                .each_mut()
+                .map(|out| out[at - plane..at + plane].split_at_mut(plane));
+            set.interior_flows_run(plane * kk, plane, u, cv, inv_h, |c, q| {
+                for ((below, above), q) in planes.iter_mut().zip(q) {
+                    below[c] += q;
+                    above[c] -= q;
+                }
+            });
+            continue;
+        }
         for c in 0..plane {
             let idx = c + plane * kk;
             let q = flow::<N>(set, idx, u[idx], cv, inv_h, interior);
@@ -1484,6 +1518,34 @@ impl FaceSet {
         debug_assert_eq!(self.kind[idx], NodeKind::Interior);
         let particle = self.particle_flow(idx, u, cv, inv_h);
         [self.area * self.theta[idx] * u + particle, particle]
+    }
+
+    /// [`FaceSet::interior_flows`] of the `len` nodes from `first`, all
+    /// `Interior`, handed to `each(t, flows)` in order: the same
+    /// expressions, on the run's values read in order rather than node by
+    /// node.
+    #[inline(always)]
+    fn interior_flows_run(
+        &self,
+        first: usize,
+        len: usize,
+        u: &[f64],
+        cv: &CouplingView<'_>,
+        inv_h: f64,
+        mut each: impl FnMut(usize, [f64; 2]),
+    ) {
+        let run = first..first + len;
+        let (theta, grad, u) = (&self.theta[run.clone()], &self.grad[run.clone()], &u[run]);
+        let sums = cv
+            .flux_explicit
+            .run(first, len)
+            .zip(cv.flux_drag.run(first, len))
+            .zip(cv.flux_pressure.run(first, len));
+        for (t, ((explicit, drag), pressure)) in sums.enumerate() {
+            debug_assert_eq!(self.kind[first + t], NodeKind::Interior);
+            let particle = (explicit + drag * u[t] - pressure * grad[t]) * inv_h;
+            each(t, [self.area * theta[t] * u[t] + particle, particle]);
+        }
     }
 
     /// The particle part of [`FaceSet::flows`] at a non-fixed node
@@ -2618,6 +2680,23 @@ mod tests {
                     bits(&set.flows(idx, u, cv, inv_h)),
                     "set {a}, node {idx}"
                 );
+            }
+            // Runs of interior nodes read in order give each node's flows.
+            let mut start = 0;
+            while start < set.len() {
+                let end = (start..set.len())
+                    .find(|&i| set.kind[i] != NodeKind::Interior)
+                    .unwrap_or(set.len());
+                let cv = &views[a];
+                let mut seen = 0;
+                set.interior_flows_run(start, end - start, u_old, cv, inv_h, |t, q| {
+                    let idx = start + t;
+                    let one = set.interior_flows(idx, u_old[idx], cv, inv_h);
+                    assert_eq!(bits(&q), bits(&one), "set {a}, run node {idx}");
+                    seen += 1;
+                });
+                assert_eq!(seen, end - start, "set {a}: the whole run");
+                start = end + 1;
             }
             // ∇p and the velocity correction, the inner runs from their
             // rows of cells, against node by node.

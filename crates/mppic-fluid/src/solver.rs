@@ -558,15 +558,19 @@ struct Geometry {
     spacing: [f64; 3],
 }
 
-/// What the momentum assembly of a face set takes besides the coupling and
-/// the grid: its old velocity component (m/s), gravity along its axis
-/// (m/s²), the time step (s) and the fluid density (kg/m³).
+/// What the momentum assembly of a face set takes: its particle sums, its
+/// old velocity component (m/s), gravity along its axis (m/s²), the time
+/// step (s), the fluid density (kg/m³), the grid geometry and the old
+/// volume fluxes of all three sets (m/s).
 #[derive(Clone, Copy)]
 struct AssemblyTerms<'a> {
+    cv: &'a CouplingView<'a>,
     u_old: &'a [f64],
     g: f64,
     dt: f64,
     rho: f64,
+    geom: &'a Geometry,
+    phi: &'a [Vec<f64>; 3],
 }
 
 /// The fluid solver: owns the grid topology, the assembled structures and
@@ -1573,7 +1577,15 @@ impl FaceSet {
         debug_assert_eq!(self.axis, A, "momentum assembly: the set's axis");
         self.fresh = None;
         let dims = self.dims;
-        let terms = AssemblyTerms { u_old, g, dt, rho };
+        let terms = AssemblyTerms {
+            cv,
+            u_old,
+            g,
+            dt,
+            rho,
+            geom,
+            phi,
+        };
         // Rows in storage order, each node's (i, j, k) from the loops rather
         // than divided out of the index; the inner nodes of a row (as
         // [`FaceSet::for_row_runs`] finds them) on their own path, the same
@@ -1584,20 +1596,13 @@ impl FaceSet {
                 let row = d0 * (j + d1 * k);
                 let inner = j > 0 && j + 1 < d1 && k > 0 && k + 1 < d2 && d0 >= 3;
                 if inner {
-                    self.assemble_node::<A>(cv, &terms, geom, phi, row, [0, j, k]);
-                    self.assemble_inner_run::<A>(
-                        cv,
-                        &terms,
-                        geom,
-                        phi,
-                        row + 1..row + d0 - 1,
-                        [j, k],
-                    );
+                    self.assemble_node::<A>(&terms, row, [0, j, k]);
+                    self.assemble_inner_run::<A>(&terms, row + 1..row + d0 - 1, [j, k]);
                     let last = d0 - 1;
-                    self.assemble_node::<A>(cv, &terms, geom, phi, row + last, [last, j, k]);
+                    self.assemble_node::<A>(&terms, row + last, [last, j, k]);
                 } else {
                     for i in 0..d0 {
-                        self.assemble_node::<A>(cv, &terms, geom, phi, row + i, [i, j, k]);
+                        self.assemble_node::<A>(&terms, row + i, [i, j, k]);
                     }
                 }
             }
@@ -1608,14 +1613,19 @@ impl FaceSet {
     #[inline(always)]
     fn assemble_node<const A: usize>(
         &mut self,
-        cv: &CouplingView<'_>,
         terms: &AssemblyTerms<'_>,
-        geom: &Geometry,
-        phi: &[Vec<f64>; 3],
         idx: usize,
         ijk: [usize; 3],
     ) {
-        let AssemblyTerms { u_old, g, dt, rho } = *terms;
+        let AssemblyTerms {
+            cv,
+            u_old,
+            g,
+            dt,
+            rho,
+            geom,
+            phi,
+        } = *terms;
         let dims = self.dims;
         let start = self.row_ptr[idx] as usize;
         let end = self.row_ptr[idx + 1] as usize;
@@ -1735,14 +1745,19 @@ impl FaceSet {
     #[inline(always)]
     fn assemble_inner_run<const A: usize>(
         &mut self,
-        cv: &CouplingView<'_>,
         terms: &AssemblyTerms<'_>,
-        geom: &Geometry,
-        phi: &[Vec<f64>; 3],
         run: std::ops::Range<usize>,
         [j, k]: [usize; 2],
     ) {
-        let AssemblyTerms { u_old, g, dt, rho } = *terms;
+        let AssemblyTerms {
+            cv,
+            u_old,
+            g,
+            dt,
+            rho,
+            geom,
+            phi,
+        } = *terms;
         let (first, len) = (run.start, run.len());
         let ijk = [first - self.dims[0] * (j + self.dims[1] * k), j, k];
         // Along the set's own axis: its own fluxes, half a node each way.
@@ -2621,10 +2636,13 @@ mod tests {
         for (a, set) in fluid.sets.iter_mut().enumerate() {
             let u_old = state.velocity.component(mppic_grid::Axis::ALL[a]).0;
             let terms = AssemblyTerms {
+                cv: &views[a],
                 u_old,
                 g: [0.3, -0.2, -9.8][a],
                 dt: 1e-3,
                 rho: 1.2,
+                geom: &geom,
+                phi: &phi,
             };
             let assembled = |set: &mut FaceSet, node_by_node: bool| {
                 for v in [
@@ -2636,15 +2654,16 @@ mod tests {
                 ] {
                     v.fill(f64::NAN);
                 }
-                let AssemblyTerms { u_old, g, dt, rho } = terms;
+                let AssemblyTerms {
+                    u_old, g, dt, rho, ..
+                } = terms;
                 if node_by_node {
                     for idx in 0..set.len() {
                         let ijk = node_ijk(idx, set.dims);
-                        let cv = &views[a];
                         match a {
-                            0 => set.assemble_node::<0>(cv, &terms, &geom, &phi, idx, ijk),
-                            1 => set.assemble_node::<1>(cv, &terms, &geom, &phi, idx, ijk),
-                            _ => set.assemble_node::<2>(cv, &terms, &geom, &phi, idx, ijk),
+                            0 => set.assemble_node::<0>(&terms, idx, ijk),
+                            1 => set.assemble_node::<1>(&terms, idx, ijk),
+                            _ => set.assemble_node::<2>(&terms, idx, ijk),
                         }
                     }
                 } else {

@@ -250,6 +250,14 @@ fn node_ijk(index: usize, dims: [usize; 3]) -> [usize; 3] {
     ]
 }
 
+/// Whether row (`j`, `k`) of a set of `dims` nodes has inner nodes (its
+/// nodes 1 ..= dims[0] − 2, off every face of the set's box): a row off the
+/// box's y and z faces, at least three nodes long.
+#[inline]
+fn is_inner_row([d0, d1, d2]: [usize; 3], j: usize, k: usize) -> bool {
+    j > 0 && j + 1 < d1 && k > 0 && k + 1 < d2 && d0 >= 3
+}
+
 #[inline]
 fn lin(ijk: [usize; 3], dims: [usize; 3]) -> usize {
     ijk[0] + dims[0] * (ijk[1] + dims[1] * ijk[2])
@@ -486,19 +494,18 @@ impl FaceSet {
         phi: &[Vec<f64>; 3],
     ) -> Option<f64> {
         let ia = ijk[A];
+        let coef = self.cv_flux_coefficient::<A>(B, rho, geom);
         if B == A {
             let s = self.strides[A];
             let p = &phi[A];
             if UPPER {
-                (ia < self.n_axis).then(|| rho * self.area * 0.5 * (p[idx] + p[idx + s]))
+                (ia < self.n_axis).then(|| coef * (p[idx] + p[idx + s]))
             } else {
-                (ia > 0).then(|| -rho * self.area * 0.5 * (p[idx - s] + p[idx]))
+                (ia > 0).then(|| -(coef * (p[idx - s] + p[idx])))
             }
         } else {
             let other_dims = geom.set_dims[B];
             let other = &phi[B];
-            let c = 3 - A - B;
-            let half_area = 0.5 * geom.spacing[A] * geom.spacing[c];
             let mut sum = 0.0;
             let mut node = ijk;
             node[B] = if UPPER { ijk[B] + 1 } else { ijk[B] };
@@ -510,8 +517,22 @@ impl FaceSet {
                 node[A] = ia;
                 sum += other[lin(node, other_dims)];
             }
-            let m = rho * half_area * sum;
+            let m = coef * sum;
             Some(if UPPER { m } else { -m })
+        }
+    }
+
+    /// The factor (kg/m³ · m²) that turns the sum of the two volume fluxes
+    /// (m/s) on the CV face of this set (axis `A`) normal to axis `b` into
+    /// its mass flux: ρ · A/2 along the set's own axis (the mean of two
+    /// node fluxes), ρ · (h_A h_c)/2 across (the other set's two nodes, each
+    /// on half the face). The lower face's flux is its negative.
+    #[inline(always)]
+    fn cv_flux_coefficient<const A: usize>(&self, b: usize, rho: f64, geom: &Geometry) -> f64 {
+        if b == A {
+            rho * self.area * 0.5
+        } else {
+            rho * (0.5 * geom.spacing[A] * geom.spacing[3 - A - b])
         }
     }
 
@@ -1495,6 +1516,14 @@ fn outflow_planes<const N: usize>(
     }
 }
 
+/// (q + δ u − e ∇p)/h (m³/s): the particle volume flow through a face node
+/// from its explicit, drag and pressure flux sums [q, δ, e], its velocity
+/// `u` and ∇p there.
+#[inline(always)]
+fn particle_flow_of([explicit, drag, pressure]: [f64; 3], u: f64, grad: f64, inv_h: f64) -> f64 {
+    (explicit + drag * u - pressure * grad) * inv_h
+}
+
 impl FaceSet {
     /// The mixture and the particle volume flows (m³/s) along +axis through
     /// node `idx`. Fixed faces (walls, velocity inlets) carry their fixed
@@ -1547,7 +1576,7 @@ impl FaceSet {
             .zip(cv.flux_pressure.run(first, len));
         for (t, ((explicit, drag), pressure)) in sums.enumerate() {
             debug_assert_eq!(self.kind[first + t], NodeKind::Interior);
-            let particle = (explicit + drag * u[t] - pressure * grad[t]) * inv_h;
+            let particle = particle_flow_of([explicit, drag, pressure], u[t], grad[t], inv_h);
             each(t, [self.area * theta[t] * u[t] + particle, particle]);
         }
     }
@@ -1556,9 +1585,8 @@ impl FaceSet {
     /// (m³/s): (q + δ u − e ∇p)/h with the sums of the coupling.
     #[inline]
     fn particle_flow(&self, idx: usize, u: f64, cv: &CouplingView<'_>, inv_h: f64) -> f64 {
-        (cv.flux_explicit.at(idx) + cv.flux_drag.at(idx) * u
-            - cv.flux_pressure.at(idx) * self.grad[idx])
-            * inv_h
+        let sums = [&cv.flux_explicit, &cv.flux_drag, &cv.flux_pressure].map(|f| f.at(idx));
+        particle_flow_of(sums, u, self.grad[idx], inv_h)
     }
 
     /// Matrix values, a_P, d and the pressure-free right-hand side
@@ -1594,8 +1622,7 @@ impl FaceSet {
         for k in 0..d2 {
             for j in 0..d1 {
                 let row = d0 * (j + d1 * k);
-                let inner = j > 0 && j + 1 < d1 && k > 0 && k + 1 < d2 && d0 >= 3;
-                if inner {
+                if is_inner_row(dims, j, k) {
                     self.assemble_node::<A>(&terms, row, [0, j, k]);
                     self.assemble_inner_run::<A>(&terms, row + 1..row + d0 - 1, [j, k]);
                     let last = d0 - 1;
@@ -1768,7 +1795,7 @@ impl FaceSet {
             &own[first..first + len],
             &own[first + s..first + s + len],
         );
-        let (up_coef, lo_coef) = (rho * self.area * 0.5, -rho * self.area * 0.5);
+        let own_coef = self.cv_flux_coefficient::<A>(A, rho, geom);
         // Across: the other set's fluxes on the CV face's two halves (its
         // nodes at A-index ia − 1 and ia), below and above along B.
         let empty: &[f64] = &[];
@@ -1777,9 +1804,7 @@ impl FaceSet {
         for b in (0..3).filter(|&b| b != A) {
             let other_dims = geom.set_dims[b];
             let other = &phi[b];
-            let c = 3 - A - b;
-            let half_area = 0.5 * geom.spacing[A] * geom.spacing[c];
-            cross_coef[b] = rho * half_area;
+            cross_coef[b] = self.cv_flux_coefficient::<A>(b, rho, geom);
             let step = [1, other_dims[0], other_dims[0] * other_dims[1]][A];
             for upper in [false, true] {
                 let mut node = ijk;
@@ -1822,9 +1847,9 @@ impl FaceSet {
                 ($b:literal, $upper:literal) => {{
                     if $b == A {
                         if $upper {
-                            up_coef * (own_here[t] + own_hi[t])
+                            own_coef * (own_here[t] + own_hi[t])
                         } else {
-                            lo_coef * (own_lo[t] + own_here[t])
+                            -(own_coef * (own_lo[t] + own_here[t]))
                         }
                     } else {
                         let (lo, hi) = across[$b][$upper as usize];
@@ -1962,7 +1987,7 @@ impl FaceSet {
         nodes: std::ops::Range<usize>,
         mut each: impl FnMut(std::ops::Range<usize>, bool),
     ) {
-        let [d0, d1, d2] = self.dims;
+        let [d0, d1, _] = self.dims;
         let mut idx = nodes.start;
         // The row of `idx` and its (j, k), divided out once and then
         // stepped.
@@ -1970,7 +1995,7 @@ impl FaceSet {
         let (mut j, mut k) = (row % d1.max(1), row / d1.max(1));
         while idx < nodes.end {
             let row_end = ((row + 1) * d0).min(nodes.end);
-            let edge_row = j == 0 || j + 1 == d1 || k == 0 || k + 1 == d2 || d0 < 3;
+            let edge_row = !is_inner_row(self.dims, j, k);
             if edge_row {
                 each(idx..row_end, false);
             } else {
